@@ -40,8 +40,10 @@ in OSQP with
   ``t_hat_q - t_hat_p >= min_rate * (t_q - t_p)``, linear in ``u_hat_x``.  A cage
   may enclose 10^5 frames, so these rows enter the QP lazily: it starts with the
   pairs most sensitive to the vertices, and after each solve every pair is checked
-  (one product with ``mu``) and the violated ones are added (cutting planes); rows
-  stay for later calls.
+  and the violated ones are added (cutting planes); rows stay for later calls.  The
+  checks are exact but cheap: consecutive pairs have nearly equal rows, and
+  :class:`~crowdcage_app.solve.smooth_constraints.SmoothConstraints` bounds blocks
+  of them at once, evaluating only the blocks near their floor.
 
 Guarantee: the rest configuration satisfies every constraint (ratio 1, rate 1;
 strictly when ``h_min < 1 < h_max``), and the feasible set is convex, so whatever
@@ -73,7 +75,9 @@ import osqp
 import scipy.linalg
 import scipy.sparse as sp
 
+from .smooth_constraints import SmoothConstraints
 from .snapback import SnapbackError
+from .threads import one_blas_thread
 
 _SOLVED = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
 
@@ -389,19 +393,24 @@ class TemporalProblem:
             raise ValueError("track: mu and t must be finite and gamma in [0, 1]")
         if len(self.pairs) and not (0 <= self.pairs.min() and self.pairs.max() < k):
             raise ValueError(f"track: pair index out of range 0..{k - 1}")
-        self._R, self._C = time_rows(track.mu, track.gamma, track.t)
+        R, C = time_rows(track.mu, track.gamma, track.t)
         p, q = self.pairs[:, 0], self.pairs[:, 1]
-        self._dt = dt = track.t[q] - track.t[p]
+        dt = track.t[q] - track.t[p]
         if not (dt > 0).all():
             raise ValueError("track: times must increase along every pair")
-        self._floor = min_rate * dt
-        self._slack_rest = self._slacks(u)
+        # A pair's constraint is its rate above the floor, (t_hat_q - t_hat_p) /
+        # (t_q - t_p) - min_rate >= 0: one scale for every pair, whatever its frame step.
+        self._min_rate = float(min_rate)
+        rate_rows = (R[q] - R[p]) / dt[:, None]
+        self._rates = SmoothConstraints(rate_rows, (C[q] - C[p]) / dt - self._min_rate, u)
         # Seed the working set with the n/2 pairs whose rate reacts most to the
         # vertices.  More seeds cost more than the extra cutting-plane round they save
         # (measured: n = 40 warm snapback 0.6 ms with n/2 seeds, 3.4 ms with 2n): rows
         # of neighbouring frames are nearly parallel and slow OSQP down.
-        sensitivity = np.abs(self._R[q] - self._R[p]).sum(axis=1) / dt
+        sensitivity = np.abs(rate_rows).sum(axis=1)
         self.working = np.sort(np.argsort(-sensitivity, kind="stable")[:n // 2])
+        self._in_working = np.zeros(len(self.pairs), dtype=bool)
+        self._in_working[self.working] = True
         self._max_iter = int(max_iter)
         self._solver: osqp.OSQP | None = None
         self._solver_rows = -1
@@ -422,6 +431,7 @@ class TemporalProblem:
         return self._drag.solve(self._targets(targets))
 
     # -- snapback (eq. 11) ----------------------------------------------------------
+    @one_blas_thread()
     def snapback(self, targets: np.ndarray, start: np.ndarray | None = None
                  ) -> tuple[np.ndarray, TemporalResult]:
         """Boundary times within the interval range with time increasing on every track.
@@ -451,24 +461,30 @@ class TemporalProblem:
         start = np.asarray(start, dtype=np.float64)
         if start.shape != (self.n,) or not np.isfinite(start).all():
             raise ValueError(f"start: expected {self.n} finite times, got shape {start.shape}")
-        if self._feasible(start):
-            return start.copy(), self._result(start, t0, "unchanged")
+        low = self._lowest(start)
+        if low >= 0:
+            return start.copy(), self._result(start, t0, "unchanged", low)
         # With the active handle's weight reduced the energy's own minimiser may be
-        # within range already (up to rounding, which the pull-back removes).
+        # within range already (up to rounding, which the pull-back removes).  The
+        # intervals are checked first: they usually rule it out at no cost.
         free = self._snap.solve(f)
-        x, kept = self._pull_back(free)
-        if kept >= 1 - 1e-6 and self._feasible(x):
-            return x, self._result(x, t0, "unconstrained", kept)
+        within = self._interval_pull_back(free)
+        if within[1] >= 1 - 1e-6:
+            x, kept = self._pull_back(free)
+            low = self._lowest(x)
+            if kept >= 1 - 1e-6 and low >= 0:
+                return x, self._result(x, t0, "unconstrained", low, kept)
         # The QP's unknown is the step from the rest times: with absolute times (a
         # cage at minute 5 of a scene) the gradient terms would be ~1e6 and cancel, and
         # the solvers' relative tolerances would be relative to that.
         q = 2.0 * (self._snap.Q @ self.u - self._snap.rhs(f))
         stats = {"iterations": 0, "rounds": 0, "rebuilt": False, "fallbacks": 0,
                  "qp_seconds": 0.0}
-        # OSQP starts (when set up) from the pulled-back minimiser: within range, and
-        # near the optimum.
-        step = x - self.u
+        # OSQP starts (when set up) from the minimiser pulled back into the interval
+        # range: near the optimum.
+        step = within[0] - self.u
         x = free
+        tolerance = -1e-6 * self._min_rate
         while True:
             # Cutting planes: every pair checked, the n most violated join the QP (their
             # neighbours often follow without being added).  Before the first solve
@@ -476,29 +492,37 @@ class TemporalProblem:
             # QP excludes it yet is its worst pair added, lest the QP return it;
             # otherwise the rows stay as they are, so that a warm call need not set
             # OSQP up again.
-            slack = self._slacks(x)
-            missing = np.setdiff1d(np.flatnonzero(slack < -1e-6 * self._floor), self.working)
             if stats["rounds"]:
-                if len(missing) == 0:
-                    break
+                bounds = self._rates.bounds(x)
+                low_pairs = self._rates.below(x, bounds=bounds)
+                index, values = low_pairs
                 take = self.n
+            elif self._intervals_hold(x) and (self._rates.values(x, self.working) >= 0).all():
+                index, values = self._rates.below(x, tolerance)
+                take = 1
             else:
-                d = self._D @ x
-                take = int(not ((d < self.lo).any() or (d > self.hi).any()
-                                or (slack[self.working] < 0).any()))
-            self.working = np.union1d(self.working, missing[np.argsort(slack[missing])[:take]])
+                index, values, take = np.zeros(0, np.int64), np.zeros(0), 0
+            violated = values < tolerance
+            missing = ~self._in_working[index] & violated
+            if stats["rounds"] and not missing.any():
+                break
+            worst = np.argsort(values[missing])[:take]
+            added = index[missing][worst]
+            self.working = np.union1d(self.working, added)
+            self._in_working[added] = True
             step = self._solve_qp(q, step, stats)
             if step is None:
                 why = "neither OSQP nor Clarabel solved the QP"
-                raise SnapbackError(f"temporal snapback failed: {why}",
-                                    self._result(start, t0, "qp", 0.0, why=why, **stats))
+                raise SnapbackError(f"temporal snapback failed: {why}", self._result(
+                    start, t0, "qp", self._rates.minimum(start), 0.0, why=why, **stats))
             x = self.u + step
-        x, kept = self._pull_back(x)
-        if not self._feasible(x):
+        x, kept = self._pull_back(x, low_pairs)
+        low = self._lowest(x, self._rates.toward_origin(bounds, kept))
+        if low < 0:
             why = "the pulled-back times still break a constraint"
-            raise SnapbackError(f"temporal snapback failed: {why}",
-                                self._result(start, t0, "qp", kept, why=why, **stats))
-        return x, self._result(x, t0, "qp", kept, **stats)
+            raise SnapbackError(f"temporal snapback failed: {why}", self._result(
+                start, t0, "qp", self._rates.minimum(start), kept, why=why, **stats))
+        return x, self._result(x, t0, "qp", low, kept, **stats)
 
     def _solve_qp(self, q: np.ndarray, step: np.ndarray, stats: dict) -> np.ndarray | None:
         """The step from the rest times solving the QP over the working set, or None.
@@ -550,26 +574,44 @@ class TemporalProblem:
             raise ValueError("targets: contains NaN or infinity")
         return f - self._f0
 
-    def _slacks(self, x: np.ndarray) -> np.ndarray:
-        """``t_hat_q - t_hat_p - min_rate (t_q - t_p)`` for every pair, ``(q,)``."""
-        t_hat = self._R @ x + self._C
-        return t_hat[self.pairs[:, 1]] - t_hat[self.pairs[:, 0]] - self._floor
-
-    def _feasible(self, x: np.ndarray) -> bool:
+    def _intervals_hold(self, x: np.ndarray) -> bool:
         d = self._D @ x
-        return bool(np.isfinite(x).all() and (d >= self.lo).all() and (d <= self.hi).all()
-                    and (self._slacks(x) >= 0).all())
+        return bool((d >= self.lo).all() and (d <= self.hi).all())
 
-    def _pull_back(self, x: np.ndarray) -> tuple[np.ndarray, float]:
+    def _lowest(self, x: np.ndarray, bounds: np.ndarray | None = None) -> float:
+        """The smallest rate above the floor over all pairs at ``x``, or -inf when an
+        interval is out of range: ``>= 0`` exactly when ``x`` is feasible.  ``bounds``:
+        the pairs' block bounds at ``x`` when known."""
+        if not (np.isfinite(x).all() and self._intervals_hold(x)):
+            return -np.inf
+        return self._rates.minimum(x, bounds)
+
+    def _interval_slacks(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The interval constraints' values at the rest times and at ``x``."""
+        d = self._D @ x
+        return (np.concatenate([self._h - self.lo, self.hi - self._h]),
+                np.concatenate([d - self.lo, self.hi - d]))
+
+    def _interval_pull_back(self, x: np.ndarray) -> tuple[np.ndarray, float]:
+        """:meth:`_pull_back` for the interval constraints alone."""
+        return self._shrink(x, *self._interval_slacks(x))
+
+    def _pull_back(self, x: np.ndarray, low_pairs: tuple[np.ndarray, np.ndarray] | None = None
+                   ) -> tuple[np.ndarray, float]:
         """Shrink the step ``x - u`` just enough for every constraint to hold.
 
-        Each constraint is affine along the segment and satisfied at ``u``, so
-        ``s(a) = s0 + a (s1 - s0)`` and a violated one (``s1 < 0``) holds up to
-        ``a = s0 / (s0 - s1)``.  Returns the new times ``(n,)`` and the fraction kept.
+        ``low_pairs`` is ``self._rates.below(x)`` when known.  Returns the new times
+        ``(n,)`` and the fraction kept.
         """
-        d = self._D @ x
-        s0 = np.concatenate([self._h - self.lo, self.hi - self._h, self._slack_rest])
-        s1 = np.concatenate([d - self.lo, self.hi - d, self._slacks(x)])
+        index, values = self._rates.below(x) if low_pairs is None else low_pairs
+        s0, s1 = self._interval_slacks(x)
+        return self._shrink(x, np.concatenate([s0, self._rates.at_origin[index]]),
+                            np.concatenate([s1, values]))
+
+    def _shrink(self, x: np.ndarray, s0: np.ndarray, s1: np.ndarray) -> tuple[np.ndarray, float]:
+        """Each constraint is affine along the segment from ``u`` to ``x`` and holds at
+        ``u`` (values ``s0 > 0``), so ``s(a) = s0 + a (s1 - s0)`` and a violated one
+        (``s1 < 0``) holds up to ``a = s0 / (s0 - s1)``."""
         bad = s1 < 0
         if not bad.any():
             return x, 1.0
@@ -580,10 +622,9 @@ class TemporalProblem:
     def _qp_matrices(self):
         """``P`` (upper triangle), ``A`` (CSC) and the bounds of the QP over the working
         set, in the step from the rest times."""
-        rows = self.pairs[self.working]
-        M = self._R[rows[:, 1]] - self._R[rows[:, 0]]
-        lower = self._floor[self.working] - (self._C[rows[:, 1]] - self._C[rows[:, 0]]) - M @ self.u
-        return (sp.csc_matrix(np.triu(2.0 * self._snap.Q)), sp.csc_matrix(np.vstack([self._D, M])),
+        lower = -self._rates.at_origin[self.working]
+        return (sp.csc_matrix(np.triu(2.0 * self._snap.Q)),
+                sp.csc_matrix(np.vstack([self._D, self._rates.rows(self.working)])),
                 np.concatenate([self.lo - self._h, lower]),
                 np.concatenate([self.hi - self._h, np.full(len(lower), np.inf)]))
 
@@ -598,15 +639,15 @@ class TemporalProblem:
         self._solver.warm_start(x=step)
         self._solver_rows = len(self.working)
 
-    def _result(self, x: np.ndarray, t0: float, method: str, pullback: float = 1.0,
+    def _result(self, x: np.ndarray, t0: float, method: str, low: float, pullback: float = 1.0,
                 why: str = "", iterations: int = 0, rounds: int = 0, rebuilt: bool = False,
                 fallbacks: int = 0, qp_seconds: float = 0.0) -> TemporalResult:
+        """``low``: the smallest rate above the floor at ``x`` (``self._rates.minimum``)."""
         ratios = interval_ratios(x, self.u)[self._long]
-        rates = (self._slacks(x) + self._floor) / self._dt
         return TemporalResult(
             method, int(iterations), int(rounds), len(self.working), bool(rebuilt),
             int(fallbacks), float(pullback), float(ratios.min(initial=np.inf)),
-            float(ratios.max(initial=-np.inf)), float(rates.min(initial=np.inf)),
+            float(ratios.max(initial=-np.inf)), self._min_rate + float(low),
             float(qp_seconds), time.perf_counter() - t0, not why, why)
 
 
