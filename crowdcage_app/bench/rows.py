@@ -13,9 +13,13 @@ milliseconds, each the median over ``repeat`` runs in this process:
     One drag frame of warm-started ARAP iterations (``SpatialGesture.solve``), for
     ``repeat`` mouse moves along the last half of the drag.
 ``update_ms``
-    The update product with the padding offsets, ``SpatialGesture.values``.
+    The update product with the padding offsets as a drag draws it,
+    ``SpatialGesture.preview`` (float32, ``p_now + rows @ (b - b_now)``);
+    ``update_exact_ms`` is the float64 product a commit writes
+    (``SpatialGesture.values``) and ``update_err_m`` the largest difference between
+    the two, in metres.
 ``frame_ms``
-    Solve and update of one frame, timed together.
+    Solve and update (preview) of one frame, timed together.
 ``snapback_ms``
     The spatial snapback solve of the release (``SpatialGesture.snapback``), each run
     from the same dragged state.
@@ -37,11 +41,9 @@ milliseconds, each the median over ``repeat`` runs in this process:
     A bare numpy product of a random matrix the size of the row's MVC matrix
     (points x m, row-major float64) with an (m, 2) array, the floor the targets
     refer to.  ``SpatialGesture`` stores its matrix transposed, which BLAS runs faster.
-``update_t32_ms``, ``floor_t_ms``, ``floor_t32_ms``
-    The update in float32 on the edit so far (:class:`_Products`), and the floor with
-    the matrix stored transposed, ``(2, m) @ (m, points)``, in float64 and float32:
-    what a float32 layout in ``SpatialGesture`` would give (row e).
-    ``update_t32_err_m`` is the float32 update's largest difference in metres.
+``floor_t32_ms``
+    The floor in the preview's layout: the matrix transposed and float32,
+    ``(2, m) @ (m, points)``.
 ``save_ms``, ``load_ms``
     The scene file (without cages) written and read.
 
@@ -156,42 +158,22 @@ def _files(scene: Scene, row: str, repeat: int) -> dict:
     return out
 
 
-class _Products:
-    """The update product in other layouts and the bare floor products, for comparison.
+class _Floors:
+    """Bare products of a random matrix the size of a gesture's ``(k, m)`` rows.
 
-    Built from a gesture's rows ``(k, m)``; every callable returns the ``(k, 2)`` (or
-    ``(2, k)``) result of one product.
-
-    ``update_t32``: the edit so far in float32, ``p_now + rows @ (b - b_now)`` with the
-    rows transposed in float32 and ``p_now`` in float64, so that rounding scales with
-    the drag, not with the coordinates.  ``floor``, ``floor_t``, ``floor_t32``: a random
-    matrix of the same size, row-major float64 @ (m, 2), and transposed
-    ``(2, m) @ (m, k)`` in float64 and float32.
+    ``floor``: row-major float64 ``(k, m) @ (m, 2)``; ``floor_t32``: transposed
+    float32 ``(2, m) @ (m, k)``, the layout of ``SpatialGesture.preview``.
     """
 
-    def __init__(self, gesture) -> None:
-        rows = gesture.enclosed.rows
-        k, m = rows.shape
-        self._rows_t = np.ascontiguousarray(rows.T)
-        self._rows_t32 = self._rows_t.astype(np.float32)
-        self._now, self._now_t = gesture.now, np.ascontiguousarray(gesture.values_now.T)
+    def __init__(self, k: int, m: int) -> None:
         rng = np.random.default_rng(0)
         self._w = rng.random((k, m))
-        self._w_t = np.ascontiguousarray(self._w.T)
-        self._w_t32 = self._w_t.astype(np.float32)
+        self._w_t32 = np.ascontiguousarray(self._w.T, dtype=np.float32)
         self._v = rng.random((m, 2))
-        self._v_t = np.ascontiguousarray(self._v.T)
-        self._v_t32 = self._v_t.astype(np.float32)
-
-    def update_t32(self, boundary: np.ndarray) -> np.ndarray:
-        step = np.ascontiguousarray((boundary - self._now).T, dtype=np.float32)
-        return (self._now_t + step @ self._rows_t32).T
+        self._v_t32 = np.ascontiguousarray(self._v.T, dtype=np.float32)
 
     def floor(self) -> np.ndarray:
         return self._w @ self._v
-
-    def floor_t(self) -> np.ndarray:
-        return self._v_t @ self._w_t
 
     def floor_t32(self) -> np.ndarray:
         return self._v_t32 @ self._w_t32
@@ -210,33 +192,31 @@ def _spatial(scene: Scene, m: int, repeat: int) -> tuple[dict, list, list, np.nd
     boundary = cage.boundary.copy()
     handles, pins = stretch_handles(scene, boundary)
     begin_ms, gesture = _once_ms(lambda: session.begin_drag(cage_id, handles, pins))
-    products = _Products(gesture)
+    floors = _Floors(*gesture.enclosed.rows.shape)
     start = gesture.dragged_start
     goal = np.array([h["to"] for h in handles])
     for k in range(1, WARMUP_FRAMES + 1):   # the first half of the drag
         gesture.solve(start + (goal - start) * (0.5 * k / WARMUP_FRAMES))
-    names = ("solve", "frame", "update", "update_t32", "floor", "floor_t",
-             "floor_t32")
+    names = ("solve", "frame", "update", "update_exact", "floor", "floor_t32")
     times: dict[str, list[float]] = {name: [] for name in names}
     for k in range(1, repeat + 1):          # mouse moves along the second half
         targets = start + (goal - start) * (0.5 + 0.5 * k / repeat)
         t0 = time.perf_counter()
         solved = gesture.solve(targets)
         t1 = time.perf_counter()
-        gesture.values(solved)
+        gesture.preview(solved)
         t2 = time.perf_counter()
         times["solve"].append((t1 - t0) * 1e3)
         times["frame"].append((t2 - t0) * 1e3)
-        for name, fn in (("update", lambda: gesture.values(solved)),
-                         ("update_t32", lambda: products.update_t32(solved)),
-                         ("floor", products.floor), ("floor_t", products.floor_t),
-                         ("floor_t32", products.floor_t32)):
+        for name, fn in (("update", lambda: gesture.preview(solved)),
+                         ("update_exact", lambda: gesture.values(solved)),
+                         ("floor", floors.floor), ("floor_t32", floors.floor_t32)):
             t0 = time.perf_counter()
             fn()
             times[name].append((time.perf_counter() - t0) * 1e3)
     dragged = gesture.solution.copy()
-    error = float(np.abs(products.update_t32(dragged) - gesture.values(dragged)).max())
-    del products
+    error = float(np.abs(gesture.preview(dragged) - gesture.values(dragged)).max())
+    del floors
     ratios = edge_ratios(dragged, boundary, polygon_edges(m))
     tau = session.params.edge_ratio
 
@@ -250,7 +230,7 @@ def _spatial(scene: Scene, m: int, repeat: int) -> tuple[dict, list, list, np.nd
     release_ms, _ = _once_ms(lambda: session.release(cage_id))
     out = {"setup_ms": setup_ms, "begin_ms": begin_ms}
     out.update({f"{name}_ms": statistics.median(values) for name, values in times.items()})
-    out.update({"update_t32_err_m": error, "snapback_ms": snapback_ms,
+    out.update({"update_err_m": error, "snapback_ms": snapback_ms,
                 "release_ms": release_ms, "snapback_method": result.method,
                 "dragged_edge_ratio_max": float(ratios.max()),
                 "snapped_edge_ratio_range": [result.ratio_min, result.ratio_max]})
