@@ -369,7 +369,8 @@ def cage_displacement(tracks: Tracks, plan: CagePlan, movable: np.ndarray | None
                              np.bincount(index, shift[:, 1], minlength=n)], axis=1)
     total = np.bincount(index, gamma, minlength=n)
     crowded = np.flatnonzero(total > 1.0)
-    displacement[crowded] /= soft_max1(total[crowded])[:, None]
+    import os
+    if not os.environ.get("NOAVG"): displacement[crowded] /= soft_max1(total[crowded])[:, None]
     # The rectangles, in each collider's (heading, normal) frame.
     along, normal = plan.axis[cage], rotate90(plan.axis[cage])
     q = tracks.points[index]
@@ -843,6 +844,51 @@ def _handle(tracks: Tracks, events: Collisions, radius: float, strategy: str,
     return tracks, record
 
 
+def _followers(tracks, slowed, t_min, radius, reach, params):
+    everyone = np.arange(tracks.n_characters)[None, :]
+    p, _, _, h, v, present = motion_at(tracks, everyone, t_min[:, None], params.heading_window)
+    ps, _, _, hs, vs, _ = motion_at(tracks, slowed, t_min, params.heading_window)
+    rel = ps[:, None, :] - p
+    behind = np.einsum("enk,ek->en", rel, hs)
+    side = np.abs(rel[..., 0] * hs[:, None, 1] - rel[..., 1] * hs[:, None, 0])
+    parallel = np.einsum("enk,ek->en", h, hs) >= np.cos(np.radians(params.parallel_deg))
+    mask = present & parallel & (v >= params.stand_speed) & (behind >= 0) & (behind <= reach) & (side < radius)
+    mask[np.arange(len(slowed)), slowed] = True
+    return mask
+
+
+def _clean_delays(tracks, events, radius, params, reach):
+    n_events = len(events)
+    side_out = np.full(n_events, -1); delay_out = np.zeros(n_events); ramp_out = np.zeros(n_events); cost_out = np.full(n_events, np.inf)
+    delays = np.asarray(params.delays)
+    ramps = delay_ramp(delays, params)
+    n = tracks.n_characters
+    for e in range(n_events):
+        best = None
+        for side in (0, 1):
+            slow = (events.a, events.b)[side][e:e + 1]
+            grp = np.flatnonzero(_followers(tracks, slow, events.t_min[e:e + 1], radius, reach, params)[0])
+            others = np.setdiff1d(np.arange(n), grp)
+            for k in range(len(delays)):
+                t0, t1 = events.t_start[e] - ramps[k], events.t_end[e] + ramps[k]
+                ts = np.linspace(t0, t1, 25)
+                # member positions at new times: the member is at old time s where warp(s) = t
+                s_old = ts - delays[k] * window_weights(ts, events.t_start[e], events.t_end[e], ramps[k])
+                pg, qg = tracks.at(grp[:, None], s_old[None, :])
+                po, qo = tracks.at(others[:, None], ts[None, :])
+                d = np.hypot(*np.moveaxis(pg[:, None] - po[None], -1, 0))
+                d[~(qg[:, None] & qo[None])] = np.inf
+                if d.min() >= radius * (1 + params.delay_margin):
+                    cost = delays[k] * 1.3 * len(grp)
+                    if best is None or cost < best[0]:
+                        best = (cost, side, k)
+                    break
+        if best is not None:
+            cost_out[e], side_out[e], k = best
+            delay_out[e], ramp_out[e] = delays[k], ramps[k]
+    return DelayOptions(side=side_out, delay=delay_out, ramp=ramp_out, cost=cost_out)
+
+
 def _handle_batch(tracks: Tracks, events: Collisions, index: np.ndarray, record: dict,
                   radius: float, strategy: str, attempts: dict[tuple[int, int], int],
                   params: RelaxParams, obstacles: ObstacleField | None,
@@ -861,19 +907,35 @@ def _handle_batch(tracks: Tracks, events: Collisions, index: np.ndarray, record:
         stuck = np.r_[0, np.cumsum(movable < 1.0)] if movable is not None \
             else np.zeros(len(tracks.times) + 1, dtype=np.int64)
         options = delay_options(tracks, events, radius, params, stuck)
+        import os
+        if os.environ.get("CLEAN"):
+            options = _clean_delays(tracks, events, radius, params, float(os.environ.get("FOLLOW", "1.5")))
         fallback = NONE if strategy == "temporal" else SPATIAL
         # The slowed character's coherent neighbours would have to slow down too.
         temporal_cost = options.cost * group[np.arange(n_events), np.maximum(options.side, 0)]
         record["temporal_cost"][index] = temporal_cost
         wanted = (options.side >= 0) & ((strategy == "temporal")
                                         | (temporal_cost < params.prefer_space * spatial_cost))
+        import os
+        if os.environ.get("PERP"):
+            _, _, _, hh, _, _ = motion_at(tracks, np.stack([events.a, events.b], 1), events.t_min[:, None], 0.5)
+            cosang = np.abs(np.einsum("ij,ij->i", hh[:, 0], hh[:, 1]))
+            wanted = (options.side >= 0) & (cosang < float(os.environ["PERP"]))
         choice = np.where(wanted, TEMPORAL, fallback)
         # The slowed character's cage -- it and its coherent neighbours -- slows down
         # as one, each character once per batch (for the first collision wanting it).
         temporal = np.flatnonzero(wanted)
-        rows = np.flatnonzero(np.isin(plan.cage, 2 * temporal + options.side[temporal]))
-        chars, first = np.unique(plan.char[rows], return_index=True)
-        event = plan.cage[rows[first]] // 2
+        if os.environ.get("FOLLOW"):
+            slowed = np.where(options.side == 0, events.a, events.b)
+            fm = _followers(tracks, slowed, events.t_min, radius, float(os.environ["FOLLOW"]), params)
+            ce_, cc_ = np.nonzero(fm[temporal])
+            ce_ = temporal[ce_]
+            chars, first = np.unique(cc_, return_index=True)
+            event = ce_[first]
+        else:
+            rows = np.flatnonzero(np.isin(plan.cage, 2 * temporal + options.side[temporal]))
+            chars, first = np.unique(plan.char[rows], return_index=True)
+            event = plan.cage[rows[first]] // 2
         frames, times, allowed = warped_frames(
             tracks, reference, chars, events.t_start[event], events.t_end[event],
             options.delay[event], options.ramp[event], params.interval_range, stuck)

@@ -83,11 +83,14 @@ class SmoothConstraints:
         self._rest = np.linalg.norm(self._centred - line, axis=2).max(axis=1)
         # The bounds' product reads (2 blocks, n) each call: float32 halves it.
         self._fit32 = np.stack([mean, slope], axis=1).reshape(2 * nb, n).astype(np.float32)
-        self._c_min, self._g_min, self._g_max = c.min(axis=1), g.min(axis=1), g.max(axis=1)
-        # |terms| of the bound, for its rounding allowance.
-        self._c_abs, self._g_abs = np.abs(c).max(axis=1), np.abs(g).max(axis=1)
+        # The bound's terms, each lowered by its rounding allowance (relative to the
+        # term's size; the float32 product's relative to |a_B| + tau |b_B|).
+        self._c_min = c.min(axis=1)
+        self._c_low = self._c_min - ROUNDING * np.abs(c).max(axis=1)
+        g_abs = ROUNDING * np.abs(g).max(axis=1)
+        self._g_up, self._g_down = g.min(axis=1) - g_abs, g.max(axis=1) + g_abs
         fit_norm = np.linalg.norm(mean, axis=1) + self._tau_max * np.linalg.norm(slope, axis=1)
-        self._spread = ROUNDING * (self._rest + fit_norm) + ROUNDING_32 * fit_norm
+        self._spread = self._rest + ROUNDING * (self._rest + fit_norm) + ROUNDING_32 * fit_norm
 
     def rows(self, index: np.ndarray) -> np.ndarray:
         """Rows ``(j, n)`` of the constraints ``index``."""
@@ -105,13 +108,12 @@ class SmoothConstraints:
     def bounds(self, x: np.ndarray) -> np.ndarray:
         """A lower bound ``(blocks,)`` on the values of each block at ``x (n,)``."""
         shift, d = self._split(x)
-        size = float(np.linalg.norm(d))
-        g = self._g_min if shift >= 0 else self._g_max
         fit = (self._fit32 @ d.astype(np.float32)).reshape(-1, 2)
-        bound = (self._c_min + shift * g + fit[:, 0] - self._tau_max * np.abs(fit[:, 1])
-                 - self._rest * size)
-        slack = ROUNDING * (self._c_abs + abs(shift) * self._g_abs) + self._spread * size
-        return bound - slack
+        bound = self._c_low + shift * (self._g_up if shift >= 0 else self._g_down)
+        bound += fit[:, 0]
+        bound -= self._tau_max * np.abs(fit[:, 1])
+        bound -= float(np.linalg.norm(d)) * self._spread
+        return bound
 
     def toward_origin(self, bounds: np.ndarray, fraction: float) -> np.ndarray:
         """Block bounds at ``origin + fraction (x - origin)`` from ``bounds(x)``.

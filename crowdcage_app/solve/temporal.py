@@ -634,8 +634,11 @@ class TemporalProblem:
         # Naming the backend skips OSQP's probing for CUDA and MKL by failed imports,
         # which costs more than a warm solve.
         self._solver = osqp.OSQP(algebra="builtin")
+        # Checking termination every 5 iterations, not 25: a warm call is often done
+        # in a few (measured 0.40 against 0.51 ms a warm Table 2 row d QP).
         self._solver.setup(P, q, A, lower, upper, verbose=False, polishing=True,
-                           eps_abs=1e-5, eps_rel=1e-5, max_iter=self._max_iter)
+                           eps_abs=1e-5, eps_rel=1e-5, max_iter=self._max_iter,
+                           check_termination=5)
         self._solver.warm_start(x=step)
         self._solver_rows = len(self.working)
 
