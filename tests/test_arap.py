@@ -297,6 +297,20 @@ def test_distance_preservation_counters_the_stretch_of_the_local_frames():
     assert on < 0.6 * off
 
 
+def test_collapsed_pairs_aim_at_their_rest_offset():
+    # Two characters on one path: every interaction pair has no direction to keep.
+    points, offsets, _ = side_by_side()
+    points[41:] = points[:41]
+    frames = np.array([0, 10, 20, 30, 40])
+    a, b = np.zeros(5, np.int64), np.ones(5, np.int64)
+    c, d = interaction_coordinates(points, offsets, a, frames, b, frames)
+    crowd = CrowdInCage(points, offsets, (a, frames, b, frames, c, d), lo=(0, -3), hi=(22, 3), m=30)
+    assert (crowd.distance.rest_length == 0).all()
+    q = drag(crowd, bend_goal(crowd, np.pi / 2))[0]
+    assert np.isfinite(q).all()
+    np.testing.assert_allclose(q[frames], q[41 + frames], atol=1e-9)
+
+
 def test_s_curve_of_the_march_block_keeps_neighbour_distances():
     scene = load_scene(SAMPLE_SCENES / "march.crowd")
     points, n = scene.points, scene.n_characters
