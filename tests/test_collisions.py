@@ -17,8 +17,9 @@ from crowdcage_app.scene.importers import import_trajectories
 from crowdcage_app.scene.model import Obstacles, Scene, SceneError, records_equal
 from crowdcage_app.scene.sampling import positions_at
 from crowdcage_app.scene.validate import first_time_reversal, validate
-from crowdcage_app.solve.collision_detect import Tracks, closest_approach, detect_collisions
-from crowdcage_app.solve.collision_resolve import RelaxParams
+from crowdcage_app.solve.collision_detect import (ObstacleField, Tracks, closest_approach,
+                                                  detect_collisions)
+from crowdcage_app.solve.collision_resolve import CagePlan, RelaxParams, cage_displacement
 
 from conftest import SAMPLE_SCENES, TRAJECTORIES
 
@@ -237,6 +238,57 @@ def test_a_crowd_walked_into_a_wall_comes_out_around_it(obstacles_only):
     # Around it, not through a kink: each walker swerves smoothly and keeps walking.
     assert turning_change(scene, points).max() < 0.1
     assert np.array_equal(times, scene.times)
+
+
+def test_box_distance_is_a_lower_bound_of_the_obstacle_distance():
+    field = ObstacleField.build(np.array(WALL + [[3.0, 0.0], [5.0, 0.0], [4.0, 2.0]]),
+                                np.array([0, 4, 7]), 0.5)
+    p = np.random.default_rng(3).uniform(-4.0, 7.0, (2000, 2))
+    walls = shapely.union_all([shapely.Polygon(WALL), shapely.Polygon([[3, 0], [5, 0], [4, 2]])])
+    exact = shapely.distance(walls, shapely.points(p))
+    bound = field.box_distance(p)
+    assert (bound <= exact + 1e-12).all()
+    assert (bound[shapely.contains_xy(walls, p[:, 0], p[:, 1])] == 0.0).all()
+    assert bound[exact > 2.0].min() > 0.5        # far points are told apart cheaply
+
+
+def one_cage(members, delta, t0=4.0, t1=5.0, ramp=0.5):
+    """A CagePlan of one cage holding ``members`` and translating by ``delta``."""
+    k = len(members)
+    return CagePlan(char=np.asarray(members), cage=np.zeros(k, dtype=np.int64),
+                    delta=np.array([delta], float), axis=np.array([[1.0, 0.0]]),
+                    t0=np.array([t0]), t1=np.array([t1]), ramp=np.array([ramp]),
+                    members=np.array([k]))
+
+
+def test_a_push_back_along_the_walk_is_cut_so_the_walker_keeps_half_its_speed():
+    scene = make_scene([straight((0.0, 0.0), (1.3, 0.0), 10.0)], fps=30.0)
+    tracks = Tracks.build(scene.points, scene.times, scene.offsets)
+    plan = one_cage([0], (-0.3, 0.2))
+    free, _ = cage_displacement(tracks, plan)
+    held, _ = cage_displacement(tracks, plan, walk=tracks, progress=0.5)
+    inside = (scene.times >= 4.0) & (scene.times <= 5.0)
+    assert np.allclose(free[inside], [-0.3, 0.2])
+    # Half of the push along the walk would still slow it below half its speed: a
+    # quarter of it, and all of the sideways part.
+    assert np.allclose(held[inside], [-0.075, 0.2])
+    speed = np.diff(scene.points[:, 0] + held[:, 0]) / np.diff(scene.times)
+    assert speed.min() >= 0.5 * 1.3 - 1e-9 and np.diff(scene.points[:, 0] + free[:, 0]).min() < 0
+
+
+def test_a_push_towards_a_wall_is_cut_so_no_frame_comes_too_near():
+    wall = [[-2.0, -2.0], [12.0, -2.0], [12.0, 0.0], [-2.0, 0.0]]
+    scene = make_scene([straight((0.0, 1.0), (1.3, 0.0), 8.0), straight((0.0, 9.0), (1.3, 0.0), 8.0)],
+                       obstacles=[wall])
+    tracks = Tracks.build(scene.points, scene.times, scene.offsets)
+    field = ObstacleField.build(scene.obstacles.points, scene.obstacles.offsets, 0.5)
+    shift, _ = cage_displacement(tracks, one_cage([0, 1], (0.0, -0.8)), field=field)
+    near, far = scene.frames(0), scene.frames(1)
+    inside = (scene.times[near] >= 4.0) & (scene.times[near] <= 5.0)
+    assert np.allclose(shift[near][inside], [0.0, -0.4])       # half keeps 0.5 m from the wall
+    assert np.allclose(shift[far][inside], [0.0, -0.8])        # nothing near: the whole push
+    moved = scene.points + shift
+    assert shapely.distance(shapely.Polygon(wall), shapely.points(moved)).min() >= 0.5 - 1e-9
 
 
 # -- overlapping cages ---------------------------------------------------------------------

@@ -21,7 +21,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from ..scene.model import Cage, Scene
-from ..solve.collision_detect import Collisions, CollisionError, ObstacleField
+from ..solve.collision_detect import Collisions, CollisionError, ObstacleField, expand_ranges
 from ..solve.collision_resolve import (CLEARED, NONE, SPATIAL, STRATEGIES, TEMPORAL, RelaxLog,
                                        RelaxParams, relax)
 from .history import Command
@@ -197,8 +197,9 @@ def bench_collisions(scene_path: str | Path = "sample_scenes/crossing.crowd",
     -------
     dict
         ``collision_ms`` (wall time of :func:`avoid_collisions`), ``collisions_found``,
-        ``pairs_closer_than_r_before`` / ``_after`` (at the full frame rate),
-        ``iterations``, ``deviation_mean_m``, ``deviation_max_m``, and the scene size.
+        ``collisions_fixed``, ``collisions_left``, ``pairs_closer_than_r_before`` /
+        ``_after`` (at the full frame rate), ``iterations``, ``strategy_counts``,
+        ``deviation_mean_m``, ``deviation_max_m``, and the scene size.
     """
     from ..scene.fileformat import load_scene
 
@@ -212,9 +213,12 @@ def bench_collisions(scene_path: str | Path = "sample_scenes/crossing.crowd",
     return {"scene": str(scene_path), "characters": scene.n_characters, "points": scene.n_points,
             "radius": float(radius), "strategy": strategy, "collision_ms": elapsed,
             "collisions_found": report["collisions"]["found"],
+            "collisions_fixed": report["collisions"]["fixed"],
+            "collisions_left": report["collisions"]["left"],
             "pairs_closer_than_r_before": report["pairs_closer_than_r_before"],
             "pairs_closer_than_r_after": report["pairs_closer_than_r_after"],
             "iterations": report["iterations"],
+            "strategy_counts": report["strategy_counts"],
             "deviation_mean_m": report["deviation"]["mean_m"],
             "deviation_max_m": report["deviation"]["max_m"]}
 
@@ -273,12 +277,45 @@ def _events(scene: Scene, events: Collisions) -> list[dict[str, Any]]:
 
 def _fixed(found: Collisions, left: Collisions) -> np.ndarray:
     """``(E,)`` bool: no collision of the same pair is left within 1 s of a found one."""
-    fixed = np.ones(len(found), dtype=bool)
-    for e in range(len(found)):
-        same = (left.a == found.a[e]) & (left.b == found.b[e])
-        fixed[e] = not (same & (left.t_start < found.t_end[e] + 1.0)
-                        & (left.t_end > found.t_start[e] - 1.0)).any()
-    return fixed
+    n = int(max(found.b.max(initial=0), left.b.max(initial=0))) + 1
+    order = np.argsort(left.a * n + left.b, kind="stable")
+    key = (left.a * n + left.b)[order]
+    wanted = found.a * n + found.b
+    # Each found event against the left events of its pair.
+    event, k = expand_ranges(np.searchsorted(key, wanted, side="left"),
+                             np.searchsorted(key, wanted, side="right"))
+    there = order[k]
+    near = ((left.t_start[there] < found.t_end[event] + 1.0)
+            & (left.t_end[there] > found.t_start[event] - 1.0))
+    return ~np.isin(np.arange(len(found)), event[near])
+
+
+def _choices(scene: Scene, handled: list[dict]) -> list[dict[str, Any]]:
+    """One JSON entry per handled collision and iteration (see :func:`_report`)."""
+    if not handled:
+        return []
+    ids = scene.ids
+    keys = ("strategy", "spatial_cost", "temporal_cost", "slowed", "delay", "rectangles")
+    cat = {key: np.concatenate([r[key] for r in handled]) for key in keys}
+    events = [r["events"] for r in handled]
+    a, b = ids[np.concatenate([e.a for e in events])], ids[np.concatenate([e.b for e in events])]
+    iteration = np.repeat(np.arange(len(handled)), [len(e) for e in events])
+    codes = sorted(_OUTCOME)
+    outcome = np.array([_OUTCOME[c] for c in codes])[np.searchsorted(codes, cat["strategy"])]
+    slowed = [ids[c].item() if c >= 0 else None for c in cat["slowed"].tolist()]
+    rect = cat["rectangles"]
+    cages = [r if ok else None for r, ok in zip(rect.round(4).tolist(),
+                                                np.isfinite(rect).all(axis=(1, 2, 3)).tolist())]
+    temporal_cost = [c if math.isfinite(c) else None for c in cat["temporal_cost"].tolist()]
+    columns = zip(iteration.tolist(), a.tolist(), b.tolist(),
+                  np.concatenate([e.t_min for e in events]).tolist(),
+                  np.concatenate([e.d_min for e in events]).tolist(), outcome.tolist(),
+                  cat["spatial_cost"].tolist(), temporal_cost, slowed, cat["delay"].tolist(),
+                  cages)
+    return [{"iteration": k, "a": x, "b": y, "t_min": tm, "d_min": d, "strategy": o,
+             "spatial_cost_m": sc, "temporal_cost_m": tc, "slowed": sl, "delay_s": dl,
+             "cages": rc}
+            for k, x, y, tm, d, o, sc, tc, sl, dl, rc in columns]
 
 
 def _report(scene: Scene, points: np.ndarray, times: np.ndarray, log: RelaxLog, radius: float,
@@ -298,22 +335,10 @@ def _report(scene: Scene, points: np.ndarray, times: np.ndarray, log: RelaxLog, 
     """
     ids = scene.ids
     fixed = _fixed(log.found, log.left)
-    choices, counts = [], {name: 0 for name in _OUTCOME.values()}
-    for k, record in enumerate(log.handled):
-        events = record["events"]
-        for e in range(len(events)):
-            outcome = _OUTCOME[int(record["strategy"][e])]
-            counts[outcome] += 1
-            slowed = int(record["slowed"][e])
-            rect = record["rectangles"][e]
-            choices.append({
-                "iteration": k, "a": int(ids[events.a[e]]), "b": int(ids[events.b[e]]),
-                "t_min": float(events.t_min[e]), "d_min": float(events.d_min[e]),
-                "strategy": outcome, "spatial_cost_m": float(record["spatial_cost"][e]),
-                "temporal_cost_m": _finite(record["temporal_cost"][e]),
-                "slowed": int(ids[slowed]) if slowed >= 0 else None,
-                "delay_s": float(record["delay"][e]),
-                "cages": rect.round(4).tolist() if np.isfinite(rect).all() else None})
+    choices = _choices(scene, log.handled)
+    counts = {name: 0 for name in _OUTCOME.values()}
+    for choice in choices:
+        counts[choice["strategy"]] += 1
     moved = np.hypot(*(points - scene.points).T)
     shift = np.abs(times - scene.times)
     owner = scene.point_character()
@@ -340,7 +365,3 @@ def _report(scene: Scene, points: np.ndarray, times: np.ndarray, log: RelaxLog, 
         "pairs_closer_than_r_after": int(len(log.left.pairs())),
         "stale_cages": stale,
     }
-
-
-def _finite(x: float) -> float | None:
-    return float(x) if np.isfinite(x) else None

@@ -124,7 +124,8 @@ class Tracks:
         t0, t1 = self.times[k], self.times[k1]
         dt = t1 - t0
         w = np.clip(np.divide(t - t0, dt, out=np.zeros_like(t), where=dt > 0), 0.0, 1.0)
-        p0, p1 = self.points[k], self.points[k1]
+        # np.take gathers rows an order of magnitude faster than fancy indexing does.
+        p0, p1 = np.take(self.points, k, axis=0), np.take(self.points, k1, axis=0)
         return p0 + w[..., None] * (p1 - p0), (self.times[start] <= t) & (t <= self.times[end])
 
 
@@ -196,7 +197,8 @@ def subsample(tracks: Tracks, step: float = 1.0) -> Segments:
     seg = np.clip(seg, seg_off[owner], seg_off[owner + 1] - 1)
     dur = t1[seg] - t0[seg]
     w = np.divide(tracks.times - t0[seg], dur, out=np.zeros_like(dur), where=dur > 0)
-    miss = tracks.points - (p0[seg] + w[:, None] * (p1[seg] - p0[seg]))
+    start, stop = np.take(p0, seg, axis=0), np.take(p1, seg, axis=0)
+    miss = tracks.points - (start + w[:, None] * (stop - start))
     error = group_reduce(np.maximum, np.hypot(miss[:, 0], miss[:, 1]), seg, len(char), 0.0)
     return Segments(char, window, t0, t1, p0, p1, error)
 
@@ -282,7 +284,8 @@ def _chord(segments: Segments, s: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Position on the chord of segments ``s`` at times ``t``: ``(k, 2)``."""
     dur = segments.t1[s] - segments.t0[s]
     w = np.divide(t - segments.t0[s], dur, out=np.zeros_like(dur), where=dur > 0)
-    return segments.p0[s] + w[:, None] * (segments.p1[s] - segments.p0[s])
+    p0, p1 = np.take(segments.p0, s, axis=0), np.take(segments.p1, s, axis=0)
+    return p0 + w[:, None] * (p1 - p0)
 
 
 @dataclass(frozen=True)
@@ -387,7 +390,7 @@ def frame_distances(tracks: Tracks, a: np.ndarray, b: np.ndarray, lo: np.ndarray
     for own, other in ((a, b), (b, a)):
         which, rows = expand_ranges(*tracks.frames_between(own, lo, hi))
         there, _ = tracks.at(other[which], tracks.times[rows])
-        gap = tracks.points[rows] - there
+        gap = np.take(tracks.points, rows, axis=0) - there
         pair.append(which)
         t.append(tracks.times[rows])
         dist.append(np.hypot(gap[:, 0], gap[:, 1]))
@@ -511,6 +514,19 @@ class ObstacleField:
             else np.zeros((0, 2, 2))
         return cls(polygons, boxes, float(clearance), grown, edges)
 
+    def box_distance(self, p: np.ndarray) -> np.ndarray:
+        """Distance of points ``p (k, 2)`` to the nearest obstacle's box, ``(k,)``.
+
+        A lower bound of the distance to the obstacles (0 inside a box), cheap enough
+        to rule out the points that no move of a given length brings too near.
+        """
+        out = np.full(len(p), np.inf)
+        for x0, y0, x1, y1 in self.boxes:
+            dx = np.maximum(np.maximum(x0 - p[:, 0], p[:, 0] - x1), 0.0)
+            dy = np.maximum(np.maximum(y0 - p[:, 1], p[:, 1] - y1), 0.0)
+            np.minimum(out, np.hypot(dx, dy), out=out)
+        return out
+
     def signed_distance(self, p: np.ndarray) -> np.ndarray:
         """Distance of points ``p (k, 2)`` to the nearest obstacle, negative inside one.
 
@@ -526,7 +542,7 @@ class ObstacleField:
                                   & (p[:, 1] > y0 - c) & (p[:, 1] < y1 + c))
             if len(near) == 0:
                 continue
-            q = p[near, None, :]
+            q = np.take(p, near, axis=0)[:, None, :]
             a, b = poly[None, :, :], np.roll(poly, -1, axis=0)[None, :, :]
             dist = point_segment_distance(q, a, b).min(axis=1)
             # Even-odd rule along +x.

@@ -356,24 +356,24 @@ def cage_displacement(tracks: Tracks, plan: CagePlan, movable: np.ndarray | None
     cage = plan.cage[row]
     n = len(tracks.points)
     delta = plan.delta[plan.cage]                                   # (R, 2), per member
+    q = np.take(tracks.points, index, axis=0)
     if walk is not None:
-        share = _progress_share(tracks, walk, index, gamma[:, None] * delta[row], row,
-                                len(plan.char), progress, stand_speed)
+        share = _progress_share(tracks, walk, index, gamma[:, None] * np.take(delta, row, axis=0),
+                                row, len(plan.char), progress, stand_speed)
         _, _, _, heading, _, _ = motion_at(walk, plan.char, 0.5 * (t0 + t1), 0.5)
         sideways = delta - np.einsum("ij,ij->i", delta, heading)[:, None] * heading
         delta = share[:, None] * delta + (1.0 - share)[:, None] * sideways
-    shift = gamma[:, None] * delta[row]
+    shift = gamma[:, None] * np.take(delta, row, axis=0)
     if field is not None:
-        shift *= _obstacle_share(field, tracks.points[index], shift, row, len(plan.char))[row, None]
+        shift *= _obstacle_share(field, q, shift, row, len(plan.char))[row, None]
     displacement = np.stack([np.bincount(index, shift[:, 0], minlength=n),
                              np.bincount(index, shift[:, 1], minlength=n)], axis=1)
     total = np.bincount(index, gamma, minlength=n)
     crowded = np.flatnonzero(total > 1.0)
-    import os
-    if not os.environ.get("NOAVG"): displacement[crowded] /= soft_max1(total[crowded])[:, None]
+    displacement[crowded] /= soft_max1(total[crowded])[:, None]
     # The rectangles, in each collider's (heading, normal) frame.
-    along, normal = plan.axis[cage], rotate90(plan.axis[cage])
-    q = tracks.points[index]
+    along = np.take(plan.axis, cage, axis=0)
+    normal = rotate90(along)
     s = np.stack([np.einsum("ij,ij->i", q, along), np.einsum("ij,ij->i", q, normal)], axis=1)
     starts = np.flatnonzero(np.r_[True, cage[1:] != cage[:-1]])
     lo = np.minimum.reduceat(s, starts) - margin
@@ -402,12 +402,20 @@ def _obstacle_share(field: ObstacleField, q: np.ndarray, shift: np.ndarray, row:
     (n_rows,) float64
     """
     share = np.ones(n_rows)
-    before = field.signed_distance(q)
+    # Only frames that the whole shift could bring within the clearance of an
+    # obstacle's box can end up too near (distances change by at most the shift).
+    near = np.flatnonzero(field.box_distance(q) < field.clearance + np.hypot(*shift.T))
+    if len(near) == 0:
+        return share
+    q, shift, row = np.take(q, near, axis=0), np.take(shift, near, axis=0), row[near]
     for level in (1.0, 0.5, 0.25):
-        undecided = share[row] == level
-        after = field.signed_distance(q[undecided] + level * shift[undecided])
-        worse = (after < field.clearance) & (after < before[undecided])
-        hit = group_reduce(np.maximum, worse.astype(np.float64), row[undecided], n_rows, 0.0) > 0
+        undecided = np.flatnonzero(share[row] == level)
+        after = field.signed_distance(np.take(q, undecided, axis=0)
+                                      + level * np.take(shift, undecided, axis=0))
+        # Too near, and nearer than before the shift (a frame already too near may stay).
+        close = undecided[after < field.clearance]
+        worse = after[after < field.clearance] < field.signed_distance(np.take(q, close, axis=0))
+        hit = group_reduce(np.maximum, worse.astype(np.float64), row[close], n_rows, 0.0) > 0
         share[hit] = level / 2 if level > 0.25 else 0.0
     return share
 
@@ -434,25 +442,29 @@ def _progress_share(tracks: Tracks, walk: Tracks, index: np.ndarray, shift: np.n
     -------
     (n_rows,) float64
     """
-    share = np.ones(n_rows)
     pair = np.flatnonzero((row[1:] == row[:-1]) & (index[1:] == index[:-1] + 1))
-    if len(pair) == 0:
-        return share
     i, j = index[pair], index[pair + 1]
-    dt = tracks.times[j] - tracks.times[i]
-    v_in = (walk.points[j] - walk.points[i]) / (walk.times[j] - walk.times[i])[:, None]
+    step_in = np.take(walk.points, j, axis=0) - np.take(walk.points, i, axis=0)
+    step = np.take(shift, pair + 1, axis=0) - np.take(shift, pair, axis=0)
+    # Only frame steps the shift shortens along the walk can slow a member down.
+    back = np.flatnonzero(np.einsum("ij,ij->i", step, step_in) < 0)
+    pair, i, j, step = pair[back], i[back], j[back], np.take(step, back, axis=0)
+    v_in = np.take(step_in, back, axis=0) / (walk.times[j] - walk.times[i])[:, None]
     speed_in = np.hypot(v_in[:, 0], v_in[:, 1])
-    walking = speed_in >= stand_speed
-    pair, v_in, speed_in, dt, i, j = (x[walking] for x in (pair, v_in, speed_in, dt, i, j))
-    heading = v_in / speed_in[:, None]
-    now = np.einsum("ij,ij->i", tracks.points[j] - tracks.points[i], heading) / dt
-    change = np.einsum("ij,ij->i", shift[pair + 1] - shift[pair], heading) / dt
-    for level in (1.0, 0.5, 0.25):
-        undecided = share[row[pair]] == level
-        slow = (now + level * change < progress * speed_in) & (change < 0) & undecided
-        hit = group_reduce(np.maximum, slow.astype(np.float64), row[pair], n_rows, 0.0) > 0
-        share[hit & (share == level)] = level / 2 if level > 0.25 else 0.0
-    return share
+    walking = np.flatnonzero(speed_in >= stand_speed)
+    pair, i, j, speed_in = pair[walking], i[walking], j[walking], speed_in[walking]
+    heading = np.take(v_in, walking, axis=0) / speed_in[:, None]
+    dt = tracks.times[j] - tracks.times[i]
+    now = np.einsum("ij,ij->i", np.take(tracks.points, j, axis=0)
+                    - np.take(tracks.points, i, axis=0), heading) / dt
+    change = np.einsum("ij,ij->i", np.take(step, walking, axis=0), heading) / dt
+    floor = progress * speed_in
+    # The largest share of 1, 1/2, 1/4 keeping each step above the floor, else 0; slower
+    # only gets slower with a larger share, so a row takes the smallest over its steps.
+    allowed = np.zeros(len(pair))
+    for level in (0.25, 0.5, 1.0):
+        allowed[now + level * change >= floor] = level
+    return group_reduce(np.minimum, allowed, row[pair], n_rows, 1.0)
 
 
 @dataclass(frozen=True)
@@ -520,7 +532,7 @@ def delay_options(tracks: Tracks, events: Collisions, radius: float, params: Rel
     row, index = expand_ranges(first, stop, stride)
     moved = warp(tracks.times[index], t0[row], t1[row], delays[k[row]], ramps[k[row]])
     there, present = tracks.at(other[row], moved)
-    gap = tracks.points[index] - there
+    gap = np.take(tracks.points, index, axis=0) - there
     dist = np.where(present, np.hypot(gap[:, 0], gap[:, 1]), np.inf)
     closest = group_reduce(np.minimum, dist, row, len(e), np.inf)
     ok = (closest >= radius * (1.0 + params.delay_margin)) & (stuck[stop] == stuck[first])
@@ -650,7 +662,7 @@ def obstacle_pushes(tracks: Tracks, field: ObstacleField, params: RelaxParams,
     gamma = window_weights(tracks.times[p_index], t0[p_row], t1[p_row], ramp[p_row])
     if movable is not None:
         gamma = gamma * movable[p_index]
-    shift = gamma[:, None] * delta[p_row]
+    shift = gamma[:, None] * np.take(delta, p_row, axis=0)
     displacement = np.stack([np.bincount(p_index, shift[:, 0], minlength=n),
                              np.bincount(p_index, shift[:, 1], minlength=n)], axis=1)
     return displacement, len(starts)
@@ -734,6 +746,9 @@ def relax(points: np.ndarray, times: np.ndarray, offsets: np.ndarray, radius: fl
     tracks = Tracks.build(reference.points.copy(), reference.times.copy(), offsets)
     log = RelaxLog(found=detect_collisions(tracks, radius, params.step, active))
     attempts: dict[tuple[int, int], int] = {}
+    # `events` are the collisions of the tracks as they are while `fresh`: a detection
+    # is only repeated after something moved.
+    events, fresh = log.found, not obstacles_only
     for iteration in range(max_iterations):
         if on_iteration is not None:
             on_iteration(iteration, max_iterations)
@@ -742,18 +757,21 @@ def relax(points: np.ndarray, times: np.ndarray, offsets: np.ndarray, radius: fl
         if obstacles is not None:
             clear, runs = _push_out(tracks, obstacles, params, movable, active, reference)
             log.obstacle_runs += runs
-        events = (Collisions.empty() if obstacles_only
-                  else detect_collisions(tracks, radius, params.step, active))
+        if obstacles_only:
+            events = Collisions.empty()
+        elif not (fresh and clear):
+            events, fresh = detect_collisions(tracks, radius, params.step, active), True
         if len(events) == 0:
             if clear:
                 break
             continue
         tracks, record = _handle(tracks, events, radius, strategy, attempts, params, obstacles,
                                  movable, reference)
+        fresh = False
         log.handled.append(record)
         if (record["strategy"] == NONE).all() and clear:
             break   # nothing can be done about the collisions that are left
-    log.left = detect_collisions(tracks, radius, params.step, active)
+    log.left = events if fresh else detect_collisions(tracks, radius, params.step, active)
     if obstacles is not None:
         log.obstacle_left = np.flatnonzero(_too_close(tracks, obstacles, None, active))
     log.converged = len(log.obstacle_left) == 0 and (obstacles_only or len(log.left) == 0)
@@ -844,51 +862,6 @@ def _handle(tracks: Tracks, events: Collisions, radius: float, strategy: str,
     return tracks, record
 
 
-def _followers(tracks, slowed, t_min, radius, reach, params):
-    everyone = np.arange(tracks.n_characters)[None, :]
-    p, _, _, h, v, present = motion_at(tracks, everyone, t_min[:, None], params.heading_window)
-    ps, _, _, hs, vs, _ = motion_at(tracks, slowed, t_min, params.heading_window)
-    rel = ps[:, None, :] - p
-    behind = np.einsum("enk,ek->en", rel, hs)
-    side = np.abs(rel[..., 0] * hs[:, None, 1] - rel[..., 1] * hs[:, None, 0])
-    parallel = np.einsum("enk,ek->en", h, hs) >= np.cos(np.radians(params.parallel_deg))
-    mask = present & parallel & (v >= params.stand_speed) & (behind >= 0) & (behind <= reach) & (side < radius)
-    mask[np.arange(len(slowed)), slowed] = True
-    return mask
-
-
-def _clean_delays(tracks, events, radius, params, reach):
-    n_events = len(events)
-    side_out = np.full(n_events, -1); delay_out = np.zeros(n_events); ramp_out = np.zeros(n_events); cost_out = np.full(n_events, np.inf)
-    delays = np.asarray(params.delays)
-    ramps = delay_ramp(delays, params)
-    n = tracks.n_characters
-    for e in range(n_events):
-        best = None
-        for side in (0, 1):
-            slow = (events.a, events.b)[side][e:e + 1]
-            grp = np.flatnonzero(_followers(tracks, slow, events.t_min[e:e + 1], radius, reach, params)[0])
-            others = np.setdiff1d(np.arange(n), grp)
-            for k in range(len(delays)):
-                t0, t1 = events.t_start[e] - ramps[k], events.t_end[e] + ramps[k]
-                ts = np.linspace(t0, t1, 25)
-                # member positions at new times: the member is at old time s where warp(s) = t
-                s_old = ts - delays[k] * window_weights(ts, events.t_start[e], events.t_end[e], ramps[k])
-                pg, qg = tracks.at(grp[:, None], s_old[None, :])
-                po, qo = tracks.at(others[:, None], ts[None, :])
-                d = np.hypot(*np.moveaxis(pg[:, None] - po[None], -1, 0))
-                d[~(qg[:, None] & qo[None])] = np.inf
-                if d.min() >= radius * (1 + params.delay_margin):
-                    cost = delays[k] * 1.3 * len(grp)
-                    if best is None or cost < best[0]:
-                        best = (cost, side, k)
-                    break
-        if best is not None:
-            cost_out[e], side_out[e], k = best
-            delay_out[e], ramp_out[e] = delays[k], ramps[k]
-    return DelayOptions(side=side_out, delay=delay_out, ramp=ramp_out, cost=cost_out)
-
-
 def _handle_batch(tracks: Tracks, events: Collisions, index: np.ndarray, record: dict,
                   radius: float, strategy: str, attempts: dict[tuple[int, int], int],
                   params: RelaxParams, obstacles: ObstacleField | None,
@@ -907,35 +880,19 @@ def _handle_batch(tracks: Tracks, events: Collisions, index: np.ndarray, record:
         stuck = np.r_[0, np.cumsum(movable < 1.0)] if movable is not None \
             else np.zeros(len(tracks.times) + 1, dtype=np.int64)
         options = delay_options(tracks, events, radius, params, stuck)
-        import os
-        if os.environ.get("CLEAN"):
-            options = _clean_delays(tracks, events, radius, params, float(os.environ.get("FOLLOW", "1.5")))
         fallback = NONE if strategy == "temporal" else SPATIAL
         # The slowed character's coherent neighbours would have to slow down too.
         temporal_cost = options.cost * group[np.arange(n_events), np.maximum(options.side, 0)]
         record["temporal_cost"][index] = temporal_cost
         wanted = (options.side >= 0) & ((strategy == "temporal")
                                         | (temporal_cost < params.prefer_space * spatial_cost))
-        import os
-        if os.environ.get("PERP"):
-            _, _, _, hh, _, _ = motion_at(tracks, np.stack([events.a, events.b], 1), events.t_min[:, None], 0.5)
-            cosang = np.abs(np.einsum("ij,ij->i", hh[:, 0], hh[:, 1]))
-            wanted = (options.side >= 0) & (cosang < float(os.environ["PERP"]))
         choice = np.where(wanted, TEMPORAL, fallback)
         # The slowed character's cage -- it and its coherent neighbours -- slows down
         # as one, each character once per batch (for the first collision wanting it).
         temporal = np.flatnonzero(wanted)
-        if os.environ.get("FOLLOW"):
-            slowed = np.where(options.side == 0, events.a, events.b)
-            fm = _followers(tracks, slowed, events.t_min, radius, float(os.environ["FOLLOW"]), params)
-            ce_, cc_ = np.nonzero(fm[temporal])
-            ce_ = temporal[ce_]
-            chars, first = np.unique(cc_, return_index=True)
-            event = ce_[first]
-        else:
-            rows = np.flatnonzero(np.isin(plan.cage, 2 * temporal + options.side[temporal]))
-            chars, first = np.unique(plan.char[rows], return_index=True)
-            event = plan.cage[rows[first]] // 2
+        rows = np.flatnonzero(np.isin(plan.cage, 2 * temporal + options.side[temporal]))
+        chars, first = np.unique(plan.char[rows], return_index=True)
+        event = plan.cage[rows[first]] // 2
         frames, times, allowed = warped_frames(
             tracks, reference, chars, events.t_start[event], events.t_end[event],
             options.delay[event], options.ramp[event], params.interval_range, stuck)
