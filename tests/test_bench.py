@@ -76,6 +76,7 @@ def test_plain_text_prints_a_table_and_target_lines(capsys, monkeypatch):
 @pytest.mark.parametrize("argv, message", [
     (["--rows", "a,x"], "unknown row 'x'"),
     (["--rows", ","], "no row"),
+    (["--rows", "none", "--collision-radius", "0"], "nothing to measure"),
     (["--repeat", "0"], "--repeat must be >= 1"),
     (["--repeat", "two"], "invalid int value"),
     (["--frobnicate"], "unrecognized arguments"),
@@ -126,8 +127,9 @@ def test_bench_scene_ties_neighbours_that_walk_side_by_side():
 
 
 def test_collision_figure_on_the_crossing(capsys):
-    assert cli.main(["--json", "--rows", "a", "--repeat", "1", "--collision-radius", "0.3"]) == 0
+    assert cli.main(["--json", "--rows", "none", "--collision-radius", "0.3"]) == 0
     data = json.loads(capsys.readouterr().out)
+    assert data["rows"] == []
     figures = data["collisions"]
     assert figures["radius"] == 0.3 and figures["collision_ms"] > 0
     assert figures["pairs_closer_than_r_before"] > 0

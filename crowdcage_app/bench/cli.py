@@ -144,7 +144,8 @@ def run_gui(repeat: int | None, as_json: bool) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _Parser(prog=PROG, description=__doc__.split("\n\n")[0])
     parser.add_argument("--rows", default=",".join(DEFAULT_ROWS),
-                        help="comma-separated Table 2 rows out of a,b,c,d,e (default a,b,c,d)")
+                        help="comma-separated Table 2 rows out of a,b,c,d,e (default a,b,c,d); "
+                             "'none' for the collision figure alone")
     parser.add_argument("--repeat", type=int, default=None,
                         help=f"runs per figure, the median is reported (default {DEFAULT_REPEAT}; "
                              f"with --gui the GUI benchmark's own default)")
@@ -155,10 +156,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--gui", action="store_true",
                         help="run the GUI benchmark (offscreen Qt) instead of the rows")
     args = parser.parse_args(argv)
-    rows = [r.strip() for r in args.rows.split(",") if r.strip()]
+    rows = [] if args.rows.strip() == "none" else [r.strip() for r in args.rows.split(",")
+                                                    if r.strip()]
     unknown = [r for r in rows if r not in TABLE2]
-    if not rows:
-        parser.error("--rows: no row given")
+    if not rows and args.rows.strip() != "none":
+        parser.error("--rows: no row given (use 'none' for the collision figure alone)")
+    if not rows and args.collision_radius <= 0 and not args.gui:
+        parser.error("--rows none with --collision-radius 0: nothing to measure")
     if unknown:
         parser.error(f"unknown row {unknown[0]!r} (rows are {','.join(TABLE2)})")
     if args.repeat is not None and args.repeat < 1:
@@ -180,7 +184,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(json.dumps({"repeat": repeat, "rows": results, "collisions": collisions,
                           "targets": checks}, indent=1))
         return 0
-    print(_table(results))
+    if results:
+        print(_table(results))
     if collisions is not None:
         print(f"collisions on crossing.crowd at r = {collisions['radius']} m: "
               f"{collisions['collision_ms']:.0f} ms, pairs closer than r "
