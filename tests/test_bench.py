@@ -12,8 +12,8 @@ from crowdcage_app.bench import cli
 from crowdcage_app.bench.rows import bench_row, bench_scene
 from crowdcage_app.scene.samples import TABLE2
 
-TIMES = ("build_ms", "save_ms", "load_ms", "floor_ms", "floor_t32_ms",
-         "setup_ms", "begin_ms", "solve_ms", "update_ms", "update_exact_ms", "frame_ms", "snapback_ms",
+TIMES = ("build_ms", "save_ms", "load_ms", "floor_ms", "floor_t_ms", "floor_t32_ms",
+         "setup_ms", "begin_ms", "solve_ms", "update_ms", "frame_ms", "snapback_ms",
          "release_ms", "temporal_snapback_ms", "temporal_snapback_cold_ms", "temporal_qp_ms",
          "laplacian_ms", "laplacian_prefactored_ms", "laplacian_setup_ms")
 
@@ -42,7 +42,6 @@ def test_json_has_every_figure_for_each_row(report, capsys):
         lo, hi = r["snapped_edge_ratio_range"]
         assert 0.5 - 1e-6 <= lo <= hi <= 2.0 + 1e-6
         assert r["temporal_snapback_method"] == "qp"
-        assert 0 < r["update_err_m"] < 1e-4      # the float32 preview, in metres
         assert r["laplacian_unknowns"] == 2 * r["points"] and r["laplacian_factor_nnz"] > 0
         assert r["interactions"] > 0 and r["temporal_points"] > 0
     assert data["targets"] == []      # targets are on rows d and e

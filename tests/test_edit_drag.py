@@ -171,16 +171,3 @@ def test_a_scene_without_interactions_drags_too():
     session.release(cage)
     assert np.isfinite(session.scene.points).all()
 
-
-def test_the_float32_drag_preview_draws_what_the_commit_writes():
-    scene = load_scene(MARCH)
-    session = EditSession(scene)
-    cage = session.lasso(box(scene))
-    gesture = session.begin_drag(cage, s_curve_handles(scene), [])
-    boundary = gesture.solve(np.array([h["to"] for h in s_curve_handles(scene)]))
-    preview, exact = gesture.preview(boundary), gesture.values(boundary)
-    assert preview.dtype == np.float32 and exact.dtype == np.float64
-    assert np.abs(exact - gesture.values_now).max() > 3.0      # a real bend
-    # float32 at the march's coordinates (|x| < 64 m): half an ulp is 4e-6 m.
-    assert np.abs(preview - exact).max() < 2e-5
-    session.end_drag()

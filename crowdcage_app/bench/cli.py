@@ -84,7 +84,7 @@ def targets(results: Sequence[dict]) -> list[dict]:
 
 #: Columns of the plain-text table (the JSON has every figure).
 COLUMNS = ("characters", "points", "cage_vertices", "setup_ms", "solve_ms", "update_ms",
-           "update_exact_ms", "frame_ms", "floor_ms", "floor_t32_ms", "snapback_ms",
+           "frame_ms", "floor_ms", "floor_t_ms", "floor_t32_ms", "snapback_ms",
            "temporal_snapback_ms", "temporal_qp_ms", "laplacian_ms", "laplacian_prefactored_ms",
            "save_ms", "load_ms")
 

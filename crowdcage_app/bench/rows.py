@@ -13,13 +13,10 @@ milliseconds, each the median over ``repeat`` runs in this process:
     One drag frame of warm-started ARAP iterations (``SpatialGesture.solve``), for
     ``repeat`` mouse moves along the last half of the drag.
 ``update_ms``
-    The update product with the padding offsets as a drag draws it,
-    ``SpatialGesture.preview`` (float32, ``p_now + rows @ (b - b_now)``);
-    ``update_exact_ms`` is the float64 product a commit writes
-    (``SpatialGesture.values``) and ``update_err_m`` the largest difference between
-    the two, in metres.
+    The update product of every enclosed point with the padding offsets,
+    ``SpatialGesture.values`` (what a commit writes).
 ``frame_ms``
-    Solve and update (preview) of one frame, timed together.
+    Solve and update of one frame, timed together.
 ``snapback_ms``
     The spatial snapback solve of the release (``SpatialGesture.snapback``), each run
     from the same dragged state.
@@ -41,9 +38,10 @@ milliseconds, each the median over ``repeat`` runs in this process:
     A bare numpy product of a random matrix the size of the row's MVC matrix
     (points x m, row-major float64) with an (m, 2) array, the floor the targets
     refer to.  ``SpatialGesture`` stores its matrix transposed, which BLAS runs faster.
-``floor_t32_ms``
-    The floor in the preview's layout: the matrix transposed and float32,
-    ``(2, m) @ (m, points)``.
+``floor_t_ms``, ``floor_t32_ms``
+    The floor with the matrix stored transposed, ``(2, m) @ (m, points)`` (the layout
+    of ``SpatialGesture.values``), in float64 and in float32: the memory bandwidth
+    bound of a full update in either precision.
 ``save_ms``, ``load_ms``
     The scene file (without cages) written and read.
 
@@ -161,19 +159,25 @@ def _files(scene: Scene, row: str, repeat: int) -> dict:
 class _Floors:
     """Bare products of a random matrix the size of a gesture's ``(k, m)`` rows.
 
-    ``floor``: row-major float64 ``(k, m) @ (m, 2)``; ``floor_t32``: transposed
-    float32 ``(2, m) @ (m, k)``, the layout of ``SpatialGesture.preview``.
+    ``floor``: row-major float64 ``(k, m) @ (m, 2)``; ``floor_t``, ``floor_t32``:
+    transposed ``(2, m) @ (m, k)`` in float64 (the layout of ``SpatialGesture.values``)
+    and float32.
     """
 
     def __init__(self, k: int, m: int) -> None:
         rng = np.random.default_rng(0)
         self._w = rng.random((k, m))
-        self._w_t32 = np.ascontiguousarray(self._w.T, dtype=np.float32)
+        self._w_t = np.ascontiguousarray(self._w.T)
+        self._w_t32 = self._w_t.astype(np.float32)
         self._v = rng.random((m, 2))
-        self._v_t32 = np.ascontiguousarray(self._v.T, dtype=np.float32)
+        self._v_t = np.ascontiguousarray(self._v.T)
+        self._v_t32 = self._v_t.astype(np.float32)
 
     def floor(self) -> np.ndarray:
         return self._w @ self._v
+
+    def floor_t(self) -> np.ndarray:
+        return self._v_t @ self._w_t
 
     def floor_t32(self) -> np.ndarray:
         return self._v_t32 @ self._w_t32
@@ -197,25 +201,24 @@ def _spatial(scene: Scene, m: int, repeat: int) -> tuple[dict, list, list, np.nd
     goal = np.array([h["to"] for h in handles])
     for k in range(1, WARMUP_FRAMES + 1):   # the first half of the drag
         gesture.solve(start + (goal - start) * (0.5 * k / WARMUP_FRAMES))
-    names = ("solve", "frame", "update", "update_exact", "floor", "floor_t32")
+    names = ("solve", "frame", "update", "floor", "floor_t", "floor_t32")
     times: dict[str, list[float]] = {name: [] for name in names}
     for k in range(1, repeat + 1):          # mouse moves along the second half
         targets = start + (goal - start) * (0.5 + 0.5 * k / repeat)
         t0 = time.perf_counter()
         solved = gesture.solve(targets)
         t1 = time.perf_counter()
-        gesture.preview(solved)
+        gesture.values(solved)
         t2 = time.perf_counter()
         times["solve"].append((t1 - t0) * 1e3)
         times["frame"].append((t2 - t0) * 1e3)
-        for name, fn in (("update", lambda: gesture.preview(solved)),
-                         ("update_exact", lambda: gesture.values(solved)),
-                         ("floor", floors.floor), ("floor_t32", floors.floor_t32)):
+        for name, fn in (("update", lambda: gesture.values(solved)),
+                         ("floor", floors.floor), ("floor_t", floors.floor_t),
+                         ("floor_t32", floors.floor_t32)):
             t0 = time.perf_counter()
             fn()
             times[name].append((time.perf_counter() - t0) * 1e3)
     dragged = gesture.solution.copy()
-    error = float(np.abs(gesture.preview(dragged) - gesture.values(dragged)).max())
     del floors
     ratios = edge_ratios(dragged, boundary, polygon_edges(m))
     tau = session.params.edge_ratio
@@ -230,7 +233,7 @@ def _spatial(scene: Scene, m: int, repeat: int) -> tuple[dict, list, list, np.nd
     release_ms, _ = _once_ms(lambda: session.release(cage_id))
     out = {"setup_ms": setup_ms, "begin_ms": begin_ms}
     out.update({f"{name}_ms": statistics.median(values) for name, values in times.items()})
-    out.update({"update_err_m": error, "snapback_ms": snapback_ms,
+    out.update({"snapback_ms": snapback_ms,
                 "release_ms": release_ms, "snapback_method": result.method,
                 "dragged_edge_ratio_max": float(ratios.max()),
                 "snapped_edge_ratio_range": [result.ratio_min, result.ratio_max]})

@@ -107,12 +107,11 @@ class SpatialGesture:
         rows = cage.padding[:, None] * cage.mvc
         self.values_now = scene.points[cage.point_indices]
         self.enclosed = AffinePoints(rows, self.values_now - rows @ self.now)
-        # The drag preview's product reads the whole (k, m) matrix each frame, so its
-        # speed is memory bandwidth: float32, transposed ((2, m) @ (m, k) over
-        # contiguous rows, the layout BLAS runs fastest) halves the bytes of float64
-        # (crowdcage-bench row e: 2,306,000 x 40).
-        self._rows_t32 = np.ascontiguousarray(rows.T, dtype=np.float32)
-        self._now_t32 = np.ascontiguousarray(self.values_now.T, dtype=np.float32)
+        # The update product in the layout BLAS runs fastest for a (k, m) @ (m, 2)
+        # product: (2, m) @ (m, k) over contiguous rows (3.8 against 6.8 ms for
+        # 230,600 x 40 here, crowdcage-bench row d).
+        self._rows_t = np.ascontiguousarray(rows.T)
+        self._offsets_t = np.ascontiguousarray(self.enclosed.offsets.T)
         inter = scene.spatial
         motion, distance = interaction_terms(scene.points, scene.offsets, cage.point_indices,
                                              self.enclosed, inter.a, inter.i, inter.b, inter.j,
@@ -171,23 +170,11 @@ class SpatialGesture:
         return self.solution
 
     def values(self, boundary: np.ndarray) -> np.ndarray:
-        """Enclosed points ``(k, 2)`` float64 for a boundary ``(m, 2)``: the update product.
+        """Enclosed points ``(k, 2)`` for a boundary ``(m, 2)``: the update product.
 
-        Exact: what a commit writes into the scene's rows.
+        The result is a transposed view; callers assign it into the scene's rows.
         """
-        return self.enclosed(np.asarray(boundary, dtype=np.float64))
-
-    def preview(self, boundary: np.ndarray) -> np.ndarray:
-        """Enclosed points ``(k, 2)`` float32 for a boundary ``(m, 2)``, for drawing a drag.
-
-        ``p_now + rows @ (boundary - boundary_now)`` in float32: the rounding error is
-        that of float32 at the points' coordinates (about 1e-5 m at 100 m from the
-        origin) plus 1e-7 of the drag.  The result is a transposed view.
-        """
-        step = np.ascontiguousarray((np.asarray(boundary) - self.now).T, dtype=np.float32)
-        out = step @ self._rows_t32
-        out += self._now_t32
-        return out.T
+        return (np.asarray(boundary).T @ self._rows_t + self._offsets_t).T
 
     def mesh(self, boundary: np.ndarray) -> np.ndarray:
         """All mesh vertices ``(n, 2)`` for a boundary ``(m, 2)``."""

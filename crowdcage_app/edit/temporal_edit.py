@@ -134,9 +134,6 @@ class TemporalGesture:
         gamma = self.cage.padding
         return gamma * (self.cage.mvc @ boundary[:, 0]) + (1.0 - gamma) * self.t_rest
 
-    #: A drag draws the exact times: ``(k,)`` values are cheap.
-    preview = values
-
     def mesh(self, boundary: np.ndarray) -> np.ndarray:
         """All mesh vertices ``(n, 2)``: interior times follow the boundary by MVC."""
         mesh = self.cage.current_vertices.copy()
