@@ -5,6 +5,13 @@ Every method that changes the scene builds a command and pushes it on the sessio
 every array bit for bit.  A method that fails raises :class:`CageError` (or another
 :class:`SceneError`) with a one-line message before anything changes.
 
+The long edits (the cage operations, collision avoidance, attaching a clip) come in
+two halves as well: ``prepare_<op>`` computes the edit and changes nothing, returning
+a :class:`Prepared`; :meth:`EditSession.commit` applies it as one undo step.  The
+editor prepares off the UI thread and commits on it, so a cancelled edit is a
+prepared one that is dropped: the scene and the undo/redo history stay exactly as
+they were.  ``<op>`` itself is the two in a row.
+
 Invariant: a path point belongs to at most one cage of the scene, spatial or temporal.
 """
 
@@ -55,6 +62,29 @@ class EditParams:
         if space == "temporal":
             params["scale"] = self.temporal_scale
         return params
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """An edit computed against one state of the scene and not applied.
+
+    Attributes
+    ----------
+    command : Command
+        What :meth:`EditSession.commit` pushes on the history.
+    result : Any
+        What the edit returns once committed (a new cage id, a report...).
+    revision : int
+        ``scene.revision`` when the computation started: a commit after any other
+        change of the scene is refused.
+    ends_drag : bool
+        Committing closes an open drag gesture (the edit moves points or cages).
+    """
+
+    command: Command
+    result: Any
+    revision: int
+    ends_drag: bool = True
 
 
 class ReplaceCages(Command):
@@ -121,17 +151,22 @@ class MoveCagePoints(Command):
 
 
 class AttachClip(Command):
-    """Give a clip to characters (``motion.attach.attach_clip``), undoably."""
+    """Give a clip to characters, undoably: the scene's clip state before and after.
+
+    Parameters
+    ----------
+    before, after : tuple
+        ``(clips, clip_index, clip_phase)`` as :meth:`state` reads them.
+    """
 
     label = "attach clip"
 
-    def __init__(self, clip: Any, characters: np.ndarray | None) -> None:
-        self.clip, self.characters = clip, characters
-        self.before: tuple | None = None
-        self.after: tuple | None = None
+    def __init__(self, before: tuple, after: tuple) -> None:
+        self.before, self.after = before, after
 
     @staticmethod
-    def _state(scene: Scene) -> tuple:
+    def state(scene: Scene) -> tuple:
+        """``(clips, clip_index, clip_phase)`` of ``scene``, copied."""
         return list(scene.clips), scene.clip_index.copy(), scene.clip_phase.copy()
 
     @staticmethod
@@ -140,18 +175,7 @@ class AttachClip(Command):
         scene.notify("clips")
 
     def do(self, scene: Scene) -> None:
-        if self.after is not None:
-            self._restore(scene, self.after)
-            return
-        from ..motion.attach import attach_clip
-
-        self.before = self._state(scene)
-        try:
-            attach_clip(scene, self.clip, self.characters)
-        except BaseException:
-            self._restore(scene, self.before)
-            raise
-        self.after = self._state(scene)
+        self._restore(scene, self.after)
 
     def undo(self, scene: Scene) -> None:
         self._restore(scene, self.before)
@@ -220,24 +244,53 @@ class EditSession:
             raise CageError(f"cage id {cage_id!r} is already used")
         return cage_id
 
-    def _replace(self, label: str, remove: Sequence[str], add: Sequence[Cage]) -> None:
+    def _replacing(self, revision: int, label: str, remove: Sequence[str], add: Sequence[Cage],
+                   result: Any = None) -> Prepared:
+        """The cage list without ``remove`` and with ``add``, prepared."""
         after = [c for c in self.scene.cages if c.id not in remove] + list(add)
-        self._gesture = None
-        self.history.push(ReplaceCages(label, self.scene.cages, after))
+        return Prepared(ReplaceCages(label, self.scene.cages, after), result, revision)
+
+    # -- prepared edits --------------------------------------------------------------------
+    def commit(self, prepared: Prepared) -> Any:
+        """Apply a prepared edit as one undo step; returns its ``result``.
+
+        Raises
+        ------
+        EditError
+            The scene changed since the edit was prepared; nothing is done.
+        """
+        if prepared.revision != self.scene.revision:
+            raise EditError(f"{prepared.command.label}: the scene changed while it was being "
+                            f"computed; nothing done")
+        if prepared.ends_drag:
+            self._gesture = None
+        self.history.push(prepared.command)
+        return prepared.result
 
     # -- cage operations -------------------------------------------------------------
     def lasso(self, polygon: Any, space: str = "spatial", margin: float | None = None,
               max_vertices: int | None = None, cage_id: str | None = None) -> str:
         """Make a cage around the free points inside ``polygon`` (q, 2); returns its id."""
+        return self.commit(self.prepare_lasso(polygon, space, margin, max_vertices, cage_id))
+
+    def prepare_lasso(self, polygon: Any, space: str = "spatial", margin: float | None = None,
+                      max_vertices: int | None = None, cage_id: str | None = None) -> Prepared:
+        """:meth:`lasso`, computed and not applied."""
+        revision = self.scene.revision
         cage_id = self._check_new_id(cage_id)
         cage = build_cage(cage_id, space, np.asarray(polygon, dtype=np.float64),
                           self.locations(space), offsets=self.scene.offsets,
                           taken=self.taken(), **self.params.cage_params(space, margin, max_vertices))
-        self._replace("lasso", (), [cage])
-        return cage_id
+        return self._replacing(revision, "lasso", (), [cage], cage_id)
 
     def cut(self, cage_id: str, polyline: Any, ids: Sequence[str] | None = None) -> tuple[str, str]:
         """Cut a cage in two along ``polyline`` (q, 2); returns the two new ids."""
+        return self.commit(self.prepare_cut(cage_id, polyline, ids))
+
+    def prepare_cut(self, cage_id: str, polyline: Any, ids: Sequence[str] | None = None
+                    ) -> Prepared:
+        """:meth:`cut`, computed and not applied."""
+        revision = self.scene.revision
         cage = self.cage(cage_id)
         a = self._check_new_id(ids[0] if ids else None, free=(cage_id,))
         b = self._check_new_id(ids[1] if ids else self.new_id(also_used=(a,)), free=(cage_id,))
@@ -245,49 +298,66 @@ class EditSession:
             raise CageError(f"cut needs two different ids, got {a!r} twice")
         first, second = cage_ops.cut(cage, np.asarray(polyline, dtype=np.float64),
                                      self.cage_locations(cage), self.scene.offsets, new_ids=(a, b))
-        self._replace("cut", (cage_id,), [first, second])
-        return a, b
+        return self._replacing(revision, "cut", (cage_id,), [first, second], (a, b))
 
     def merge(self, a: str, b: str, cage_id: str | None = None) -> str:
         """Merge cages ``a`` and ``b`` into one; returns its id."""
+        return self.commit(self.prepare_merge(a, b, cage_id))
+
+    def prepare_merge(self, a: str, b: str, cage_id: str | None = None) -> Prepared:
+        """:meth:`merge`, computed and not applied."""
+        revision = self.scene.revision
         if a == b:
             raise CageError(f"cannot merge cage {a!r} with itself")
         first, second = self.cage(a), self.cage(b)
         new = self._check_new_id(cage_id, free=(a, b))
         merged = cage_ops.merge(first, second, self.cage_locations(first), self.scene.offsets,
                                 new_id=new)
-        self._replace("merge", (a, b), [merged])
-        return new
+        return self._replacing(revision, "merge", (a, b), [merged], new)
 
     def append(self, cage_id: str, polygon: Any) -> None:
         """Add the free points inside ``polygon`` to a cage."""
+        self.commit(self.prepare_append(cage_id, polygon))
+
+    def prepare_append(self, cage_id: str, polygon: Any) -> Prepared:
+        """:meth:`append`, computed and not applied."""
+        revision = self.scene.revision
         cage = self.cage(cage_id)
         grown = cage_ops.append(cage, np.asarray(polygon, dtype=np.float64),
                                 self.cage_locations(cage), self.scene.offsets,
                                 taken=self.taken(cage_id))
-        self._replace("append", (cage_id,), [grown])
+        return self._replacing(revision, "append", (cage_id,), [grown])
 
     def crop(self, cage_id: str, polygon: Any) -> None:
         """Keep only the points of a cage inside ``polygon``."""
+        self.commit(self.prepare_crop(cage_id, polygon))
+
+    def prepare_crop(self, cage_id: str, polygon: Any) -> Prepared:
+        """:meth:`crop`, computed and not applied."""
+        revision = self.scene.revision
         cage = self.cage(cage_id)
         cropped = cage_ops.crop(cage, np.asarray(polygon, dtype=np.float64),
                                 self.cage_locations(cage), self.scene.offsets)
-        self._replace("crop", (cage_id,), [cropped])
+        return self._replacing(revision, "crop", (cage_id,), [cropped])
 
     def convert(self, cage_id: str, new_id: str | None = None) -> str:
         """Turn a spatial cage into a temporal one enclosing the same points, or back."""
+        return self.commit(self.prepare_convert(cage_id, new_id))
+
+    def prepare_convert(self, cage_id: str, new_id: str | None = None) -> Prepared:
+        """:meth:`convert`, computed and not applied."""
+        revision = self.scene.revision
         cage = self.cage(cage_id)
         new = self._check_new_id(new_id, free=(cage_id,))
         target = "temporal" if cage.space == "spatial" else "spatial"
         converted = cage_ops.convert(cage, self.scene, new_id=new,
                                      **self.params.cage_params(target))
-        self._replace("convert", (cage_id,), [converted])
-        return new
+        return self._replacing(revision, "convert", (cage_id,), [converted], new)
 
     def delete_cage(self, cage_id: str) -> None:
         """Remove a cage (its points stay where they are)."""
         self.cage(cage_id)
-        self._replace("delete cage", (cage_id,), [])
+        self.commit(self._replacing(self.scene.revision, "delete cage", (cage_id,), []))
 
     def sort_tracks(self, key: str, *, angle: float | None = None, cage: str | None = None,
                     order: Sequence[int] | None = None) -> None:
@@ -377,13 +447,28 @@ class EditSession:
 
         Returns the clip's index in ``scene.clips``.  Undoable.
         """
-        if not hasattr(clip, "arrays"):
-            from ..motion.attach import load_clip
+        return self.commit(self.prepare_attach_clip(clip, characters))
 
+    def prepare_attach_clip(self, clip: Any, characters: Sequence[int] | None = None
+                            ) -> Prepared:
+        """:meth:`attach_clip`, computed and not applied.
+
+        The clip is read, analysed and given out on a scratch copy of the scene's clip
+        fields (``motion.attach.attach_clip``), which the command then swaps in.
+        """
+        from ..motion.attach import attach_clip, load_clip
+
+        revision = self.scene.revision
+        if not hasattr(clip, "arrays"):
             clip = load_clip(clip)
         chosen = None if characters is None else np.asarray(characters, dtype=np.int64)
-        self.history.push(AttachClip(clip, chosen))
-        return len(self.scene.clips) - 1
+        before = AttachClip.state(self.scene)
+        clips, clip_index, clip_phase = AttachClip.state(self.scene)   # changed in place
+        scratch = dataclasses.replace(self.scene, clips=clips, clip_index=clip_index,
+                                      clip_phase=clip_phase)
+        index = attach_clip(scratch, clip, chosen)
+        return Prepared(AttachClip(before, AttachClip.state(scratch)), index, revision,
+                        ends_drag=False)
 
     def avoid_collisions(self, radius: float | None = None, max_iterations: int | None = None,
                          obstacles_only: bool = False, strategy: str = "auto",
@@ -394,10 +479,19 @@ class EditSession:
         step (their coordinates would be stale).  Returns the report of
         :func:`crowdcage_app.edit.collision_edit.avoid_collisions`.
         """
+        return self.commit(self.prepare_avoid_collisions(radius, max_iterations, obstacles_only,
+                                                         strategy, progress, cancel))
+
+    def prepare_avoid_collisions(self, radius: float | None = None,
+                                 max_iterations: int | None = None, obstacles_only: bool = False,
+                                 strategy: str = "auto", progress: Any = None,
+                                 cancel: Any = None) -> Prepared:
+        """:meth:`avoid_collisions`, computed and not applied."""
         from ..geometry.cage_build import make_cage
         from .collision_edit import ReplacePaths
         from .collision_edit import avoid_collisions as resolve
 
+        revision = self.scene.revision
         scene = self.scene
         points, times, report = resolve(
             scene, self.params.collision_radius if radius is None else radius,
@@ -416,10 +510,9 @@ class EditSession:
             after.append(make_cage(cage.id, cage.space, where, cage.point_indices,
                                    offsets=scene.offsets, rows=cage.rows if temporal else None,
                                    **params))
-        self._gesture = None
-        self.history.push(ReplacePaths("avoid collisions", (scene.points, scene.times),
-                                       (points, times), cages=(scene.cages, after)))
-        return report
+        command = ReplacePaths("avoid collisions", (scene.points, scene.times), (points, times),
+                               cages=(scene.cages, after))
+        return Prepared(command, report, revision)
 
     # -- history ------------------------------------------------------------------------
     def undo(self) -> bool:
