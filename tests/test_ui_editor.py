@@ -6,6 +6,7 @@ undo history and in what the views draw.
 """
 
 import json
+import threading
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ from PySide6.QtTest import QTest  # noqa: E402
 
 from conftest import SAMPLE_SCENES  # noqa: E402
 from crowdcage_app.edit import quality  # noqa: E402
+from crowdcage_app.edit import session as session_module  # noqa: E402
 from crowdcage_app.edit.script import run_script  # noqa: E402
 from crowdcage_app.edit.session import EditSession  # noqa: E402
 from crowdcage_app.scene.fileformat import load_scene, save_scene  # noqa: E402
@@ -181,6 +183,43 @@ def test_dragging_a_handle_moves_the_paths_and_release_snaps_back(window, qtbot)
     assert np.array_equal(scene.points, edited)
 
 
+def drawn_curves(view):
+    """Rows and ``(r, 2)`` positions that the spatial view's path curves draw now."""
+    return view.layers.rows, np.concatenate([np.c_[c.getData()] for c in view.layers.curves])
+
+
+def test_a_drag_preview_draws_the_moved_paths_and_release_all_of_them(window, qtbot):
+    scene = window.scene_data
+    before = scene.points.copy()
+    cage_id = lasso_block(window, qtbot, 20.0, 40.0)
+    key(window, Key.Key_V)
+    view, item = window.spatial, window.editor.layers["spatial"].items[cage_id]
+    cage = window.session.cage(cage_id)
+    still, _ = drawn_curves(view)
+    start = to_pixel(view, *item.vertices[int(np.argmax(cage.boundary[:, 1]))])
+    move(view, start, buttons=QtCore.Qt.MouseButton.NoButton)
+    press(view, start)
+    for k in range(1, 8):
+        move(view, start + QtCore.QPointF(0, -10 * k))
+    qtbot.waitUntil(lambda: window.drags._shown > 0, timeout=10_000)
+    # The paths drawn are the cage's map of the boundary on screen (eq. 3 with the
+    # padding blend), every other frame of the still picture; the scene is untouched.
+    boundary = item.vertices[:len(cage.boundary)]
+    moved = before.copy()
+    weights = cage.padding[:, None] * cage.mvc
+    moved[cage.point_indices] += weights @ (boundary - cage.current_boundary)
+    rows, xy = drawn_curves(view)
+    assert np.isin(rows, still).all() and len(rows) < 0.6 * len(still)
+    assert np.abs(xy - moved[rows]).max() < 1e-9
+    assert np.abs(xy - before[rows]).max() > 1.0 and np.array_equal(scene.points, before)
+    release(view, start + QtCore.QPointF(0, -70))
+    settle(window, qtbot)
+    # Released: the committed paths at the full detail of the still picture.
+    rows, xy = drawn_curves(view)
+    assert np.array_equal(rows, still) and np.array_equal(xy, scene.points[rows])
+    assert not np.array_equal(scene.points, before)
+
+
 def test_escape_cancels_a_drag_and_leaves_the_scene(window, qtbot):
     cage_id = lasso_block(window, qtbot)
     key(window, Key.Key_V)
@@ -339,13 +378,33 @@ def test_autosave_and_recovery_after_a_crash(window, qtbot, tmp_path, messages):
     assert not copy.exists()
 
 
-def test_a_cancelled_long_edit_leaves_the_scene(window, qtbot):
+def test_a_cancelled_long_edit_leaves_the_scene_and_the_history(window, qtbot, monkeypatch):
     scene = window.scene_data
-    x0, y0, x1, y1 = scene.extent()
-    assert window.editor.lasso("spatial", np.array(rect(x0 - 1, y0 - 1, x1 + 1, y1 + 1)))
-    window.jobs.cancel()                                    # the Cancel button
+    first = lasso_block(window, qtbot, 10.0, 30.0)
+    kept = window.session.cage(first)
+    key(window, Key.Key_Z, CTRL)                            # undone: Redo brings it back
+    assert scene.cages == [] and window.actions["redo"].isEnabled()
+    revision, labels = scene.revision, window.session.history.labels()
+    # The next cage takes until the test lets it finish: the progress dialog shows.
+    go_on, build_cage = threading.Event(), session_module.build_cage
+    monkeypatch.setattr(session_module, "build_cage",
+                        lambda *args, **kwargs: go_on.wait(10) and build_cage(*args, **kwargs))
+    changes = []
+    scene.changed.connect(changes.append)
+    key(window, Key.Key_L)
+    stroke(window.spatial, rect(40.0, -4.5, 60.0, 4.5))
+    dialog = window.findChild(QtWidgets.QProgressDialog)
+    qtbot.waitUntil(lambda: dialog.isVisible(), timeout=5_000)
+    QTest.mouseClick(dialog.findChild(QtWidgets.QPushButton), QtCore.Qt.MouseButton.LeftButton)
+    go_on.set()
     settle(window, qtbot)
-    assert scene.cages == [] and window.session.history.labels() == []
+    scene.changed.disconnect(changes.append)
+    assert changes == [] and scene.revision == revision and scene.cages == []
+    assert window.session.history.labels() == labels and window.actions["redo"].isEnabled()
+    key(window, Key.Key_Z, CTRL | SHIFT)                    # Redo: the first lasso, as before
+    assert [c.id for c in scene.cages] == [first]
+    assert np.array_equal(scene.cages[0].point_indices, kept.point_indices)
+    assert not window.actions["redo"].isEnabled()
 
 
 def test_parameters_panel_edits_the_session_parameters(window):

@@ -23,6 +23,7 @@ from crowdcage_app.scene.fileformat import load_scene  # noqa: E402
 from crowdcage_app.ui import style  # noqa: E402
 from crowdcage_app.ui.cage_item import CageItem, Handle, mesh_edges  # noqa: E402
 from crowdcage_app.ui.lasso_tool import LassoTool  # noqa: E402
+from crowdcage_app.ui.path_layers import coarser_run  # noqa: E402
 from crowdcage_app.ui.spatial_view import SpatialView  # noqa: E402
 from crowdcage_app.ui.track_view import TrackView  # noqa: E402
 
@@ -395,6 +396,17 @@ def test_edge_ratios_outside_the_range_are_drawn_red(hop_cage):
     v = hop_cage.vertices[:m] * 2.0
     item.set_deformed(v)
     assert np.allclose(item.vertices, hop_cage.vertices * 2.0, atol=1e-9)
+
+
+# -- path curves ----------------------------------------------------------------------------------
+def test_a_coarser_curve_keeps_every_other_frame_and_the_ends_of_each_run():
+    # Two runs as group_run lays them out: rows 0..9, then a break, rows 20..26.
+    rows = np.r_[0:10, 20:27]
+    connect = np.ones(len(rows), dtype=bool)
+    connect[[9, 16]] = False
+    coarse, joined = coarser_run(rows, connect, 2)
+    assert coarse.tolist() == [0, 2, 4, 6, 8, 9, 20, 22, 24, 26]
+    assert joined.tolist() == [True] * 5 + [False] + [True] * 3 + [False]
 
 
 # -- time tracks ----------------------------------------------------------------------------------

@@ -7,7 +7,10 @@ pointer moving at 60 Hz would.  It measures
 
 - ``latency_ms``: for each mouse move, the time until the spatial view has repainted
   a preview that includes it (a newer move's preview counts: moves are coalesced);
-  the median and the 90th percentile over all moves;
+  the median and the 90th percentile over all moves.  The moves sent while the
+  gesture is still being set up (``begin_ms``) wait for that;
+- ``live_latency_ms``: the same over the moves sent once the drag is live (after its
+  first preview is on screen): what each move costs while dragging;
 - ``fps``: repainted preview frames per second of dragging;
 - ``ui_blocked_ms``: the longest gap between the beats of a 5 ms heartbeat timer
   from the press to the committed release: the longest time the UI thread was busy;
@@ -29,6 +32,7 @@ import numpy as np
 MOVE_INTERVAL_MS = 16
 MOVES = 60
 HEARTBEAT_MS = 5
+SETTLE_MS = 50     # after the release: time for the last redraws
 
 
 def _app():
@@ -44,9 +48,10 @@ def run_gui_bench(repeat: int = 3, moves: int = MOVES) -> dict:
     -------
     dict
         ``scene``, ``points``, ``cage_vertices``, ``repeat``, ``moves``, and the medians
-        over the drags of ``latency_ms``, ``latency_p90_ms``, ``fps``, ``release_ms``,
-        plus the worst ``ui_blocked_ms`` and the first drag's ``begin_ms`` (press to the
-        first preview, the gesture's set-up).
+        over the drags of ``latency_ms``, ``latency_p90_ms``, ``live_latency_ms``,
+        ``live_latency_p90_ms`` (NaN when no move was sent after the set-up), ``fps``,
+        ``release_ms``, plus the worst ``ui_blocked_ms`` and the first drag's
+        ``begin_ms`` (press to the first preview, the gesture's set-up).
     """
     app = _app()
     from PySide6 import QtCore
@@ -80,11 +85,11 @@ def run_gui_bench(repeat: int = 3, moves: int = MOVES) -> dict:
         window.close()
         app.processEvents()
     QtCore.QCoreApplication.processEvents()
-    med = lambda key: statistics.median(r[key] for r in runs)   # noqa: E731
     return {"scene": "table2_d", "points": scene.n_points,
             "cage_vertices": TABLE2["d"]["cage_vertices"], "repeat": repeat, "moves": moves,
-            "latency_ms": med("latency_ms"), "latency_p90_ms": med("latency_p90_ms"),
-            "fps": med("fps"), "release_ms": med("release_ms"),
+            **{key: _median(r[key] for r in runs)
+               for key in ("latency_ms", "latency_p90_ms", "live_latency_ms",
+                           "live_latency_p90_ms", "fps", "release_ms")},
             "ui_blocked_ms": max(r["ui_blocked_ms"] for r in runs),
             "begin_ms": runs[0]["begin_ms"]}
 
@@ -119,6 +124,8 @@ class _PaintClock:
 
 def _drag_once(app, window, cage_id: str, moves: int, sign: int) -> dict:
     from PySide6 import QtCore, QtGui, QtWidgets
+
+    from .waiting import wait_until
 
     view = window.spatial
     item = window.editor.layers["spatial"].items[cage_id]
@@ -185,30 +192,51 @@ def _drag_once(app, window, cage_id: str, moves: int, sign: int) -> dict:
     mover.timeout.connect(next_move)
     mover.start()
     drags.wait(lambda: done["released"] is not None and not drags.active, timeout_ms=120_000)
-    app.processEvents()
-    time.sleep(0.05)
-    app.processEvents()
+    # Let the committed scene's redraws happen; the event loop runs (and the heartbeat
+    # beats) meanwhile: a sleep here would count as the editor blocking the UI.
+    wait_until(lambda: False, SETTLE_MS)
     t_end = clock.painted[-1][0] if clock.painted else time.perf_counter()
     heartbeat.stop()
     clock.close()
     drags.previewed.disconnect(previews.append)
     drags.previewed.disconnect(shown)
 
-    latencies = []
-    for t_sent, request in sent:
-        after = [t for t, newest in clock.painted if t >= t_sent and newest >= request]
-        if after:
-            latencies.append((after[0] - t_sent) * 1e3)
-    frames = sorted({newest for t, newest in clock.painted if t <= done["released"] and newest})
     first = next((t for t, newest in clock.painted if newest), t_end)
+    latencies = _latencies(sent, clock.painted)
+    live = [ms for t_sent, ms in latencies if t_sent >= first]
+    frames = sorted({newest for t, newest in clock.painted if t <= done["released"] and newest})
     span = max(done["released"] - first, 1e-9)
     stamps = np.array([t_press] + [b for b in beats if b <= t_end] + [t_end])
     gaps = np.diff(stamps)
-    return {"latency_ms": statistics.median(latencies) if latencies else float("nan"),
-            "latency_p90_ms": float(np.percentile(latencies, 90)) if latencies else float("nan"),
+    return {**_spread("latency", [ms for _, ms in latencies]), **_spread("live_latency", live),
             "fps": len(frames) / span, "ui_blocked_ms": float(gaps.max() * 1e3),
             "release_ms": (t_end - done["released"]) * 1e3,
             "begin_ms": (first - t_press) * 1e3}
+
+
+def _latencies(sent: list[tuple[float, int]], painted: list[tuple[float, int]]
+               ) -> list[tuple[float, float]]:
+    """``(time sent, ms until a paint showed it or a newer move)`` of each move."""
+    out = []
+    for t_sent, request in sent:
+        after = [t for t, newest in painted if t >= t_sent and newest >= request]
+        if after:
+            out.append((t_sent, (after[0] - t_sent) * 1e3))
+    return out
+
+
+def _spread(name: str, values: list[float]) -> dict[str, float]:
+    """``name_ms`` and ``name_p90_ms``: median and 90th percentile, NaN without values."""
+    if not values:
+        return {f"{name}_ms": float("nan"), f"{name}_p90_ms": float("nan")}
+    return {f"{name}_ms": statistics.median(values),
+            f"{name}_p90_ms": float(np.percentile(values, 90))}
+
+
+def _median(values) -> float:
+    """Median of the values that are not NaN (NaN if none is)."""
+    kept = [v for v in values if v == v]
+    return statistics.median(kept) if kept else float("nan")
 
 
 def main() -> int:

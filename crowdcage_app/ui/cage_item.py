@@ -114,6 +114,7 @@ class CageItem(pg.GraphicsObject):
         self._drag_offset = (0.0, 0.0)
         self._drag_y = 0.0
         self._drag_cancelled = False
+        self._moving = False          # drawn as a frame of a drag (see set_deformed)
         self._bounds: tuple[float, float, float, float] | None = None
 
         self.fill = QtWidgets.QGraphicsPathItem(self)
@@ -145,8 +146,14 @@ class CageItem(pg.GraphicsObject):
         Pins, interior handles and edge ratios are reset.  ``horizontal_only`` becomes
         True for a temporal cage.
         """
-        self.cage = cage
-        self._interior_mvc = None
+        old, self.cage = self.cage, cage
+        # A drag or its undo swaps in a cage that shares the rest mesh's arrays: its
+        # wireframe edges and interior coordinates stay (a few ms for a big cage).
+        same_mesh = (old is not None and cage is not None and cage.vertices is old.vertices
+                     and cage.triangles is old.triangles)
+        if not same_mesh:
+            self._interior_mvc = None
+        self._moving = False
         self._drag = None
         self._hover = None
         if cage is None:
@@ -155,7 +162,8 @@ class CageItem(pg.GraphicsObject):
             self._wire_edges = np.zeros((0, 2), dtype=np.int64)
         else:
             self._m = len(cage.boundary)
-            self._wire_edges = mesh_edges(cage.triangles)
+            if not same_mesh:
+                self._wire_edges = mesh_edges(cage.triangles)
             self.horizontal_only = cage.space == "temporal"
             rest = np.asarray(cage.vertices, dtype=np.float64).reshape(-1, 2)
             self._pos = rest.copy()
@@ -169,12 +177,15 @@ class CageItem(pg.GraphicsObject):
         else:
             self._redraw()
 
-    def set_deformed(self, vertices: np.ndarray, interior: np.ndarray | None = None) -> None:
+    def set_deformed(self, vertices: np.ndarray, interior: np.ndarray | None = None,
+                     moving: bool = False) -> None:
         """Draw the cage at ``vertices``: ``(n, 2)`` mesh vertices, or ``(m, 2)`` boundary only.
 
         The fast path during a drag: only positions change.  With only the boundary,
         interior mesh vertices follow by mean value coordinates of their rest positions.
-        ``interior`` (h, 2) optionally moves the interior point handles too.
+        ``interior`` (h, 2) optionally moves the interior point handles too.  A
+        ``moving`` frame (of a drag) draws the boundary without antialiasing: around a
+        crowd-sized cage, the antialiased 2.5 px stroke costs about 3 ms a repaint.
         """
         if self.cage is None:
             return
@@ -198,6 +209,7 @@ class CageItem(pg.GraphicsObject):
             if len(interior) != len(self._interior):
                 raise ValueError(f"interior: expected ({len(self._interior)}, 2), got {interior.shape}")
             self._interior = interior.copy()
+        self._moving = moving
         self._redraw()
 
     def set_pinned(self, indices) -> None:
@@ -225,7 +237,8 @@ class CageItem(pg.GraphicsObject):
         self._interior_pinned = mask
         if self._hover is not None and self._hover.kind == INTERIOR and self._hover.index >= len(pts):
             self._hover = None
-        self._redraw()
+        self._redraw_handles()
+        self._update_bounds()
 
     def set_edge_ratios(self, ratios: np.ndarray | None, lo: float = 0.5, hi: float = 2.0,
                         edges: np.ndarray | None = None) -> None:
@@ -248,14 +261,16 @@ class CageItem(pg.GraphicsObject):
 
     def set_selected(self, selected: bool) -> None:
         """Selected cages draw bolder, with full-size handles and the mesh."""
-        self.selected = bool(selected)
-        self._apply_style()
-        self._redraw()
+        if bool(selected) != self.selected:
+            self.selected = bool(selected)
+            self._apply_style()
+            self._redraw()
 
     def set_color_index(self, index: int) -> None:
-        self.color_index = int(index)
-        self._apply_style()
-        self._redraw()
+        if int(index) != self.color_index:
+            self.color_index = int(index)
+            self._apply_style()
+            self._redraw()
 
     def set_interactive(self, interactive: bool) -> None:
         """A non-interactive cage ignores the mouse (clicks and drags fall through)."""
@@ -326,7 +341,7 @@ class CageItem(pg.GraphicsObject):
             path = QtGui.QPainterPath()
             path.addPolygon(QtGui.QPolygonF([QtCore.QPointF(x, y) for x, y in ring]))
             self.fill.setPath(path)
-            self.boundary.setData(ring[:, 0], ring[:, 1])
+            self.boundary.setData(ring[:, 0], ring[:, 1], antialias=not self._moving)
             show = self.show_mesh and self.selected
             wire = self._wire_edges if show else np.zeros((0, 2), dtype=np.int64)
             self.wire.setData(*_pairs(pos, wire), connect="pairs")

@@ -141,7 +141,7 @@ class CageLayer(QtCore.QObject):
         One redraw of the item per frame: pins cannot change during a drag.
         """
         item, state = self.items[cage_id], self.handles[cage_id]
-        item.set_deformed(boundary, interior=state.interior_points(boundary))
+        item.set_deformed(boundary, interior=state.interior_points(boundary), moving=True)
         if self.quality_range is not None:
             ratios = quality.edge_ratios(dataclasses.replace(item.cage, deformed=boundary))
             item.set_edge_ratios(ratios, *problem_range(*self.quality_range))

@@ -2,7 +2,8 @@
 
 Mouse moves go to the :class:`~.solver_thread.SolverThread` and return at once.  Each
 result is drawn as a preview (the solved cage and its moved paths, nothing in the
-scene yet); results of a cancelled gesture, or older than the one shown, are dropped.
+scene yet) and the solver is told so, which paces its next solve to what the view
+can show; results of a cancelled gesture, or older than the one shown, are dropped.
 On release the worker snaps back and commits through ``session.apply_drag`` (the
 same as ``session.release``), so one drag is one undo step.  Esc cancels: the preview
 goes and the scene was never touched.
@@ -85,13 +86,19 @@ class DragController(QtCore.QObject):
         self._committed = None
         self._shown = self._requests = 0
         self.gesture = self.solver.begin(self.editor.session, cage_id, handles, pins)
+        # A temporal drag's moved times show in the tracks once committed; an unknown
+        # cage fails in the worker, with its message.
+        cage = next((c for c in self.editor.scene.cages if c.id == cage_id), None)
+        if cage is not None and cage.space == "spatial":
+            self.editor.spatial.begin_preview(cage.point_indices)
         return True
 
     def move(self, targets) -> None:
         """New handle targets ``(h, 2)``; :attr:`last_request` becomes their request number."""
         if self.active:
             self._requests += 1
-            self.last_request = self.solver.move(np.asarray(targets, dtype=np.float64).reshape(-1, 2))
+            targets = np.asarray(targets, dtype=np.float64).reshape(-1, 2)
+            self.last_request = self.solver.move(targets, self.editor.spatial.preview_rows)
 
     def release(self, kind: str = "snap") -> None:
         if self.active:
@@ -171,14 +178,14 @@ class DragController(QtCore.QObject):
             return                        # a cancelled gesture's late answer
         if result.kind == "drag":
             if result.request <= self._shown_request:
+                self.solver.shown()
                 return                    # older than what is on screen
             self._shown_request = result.request
             start = time.perf_counter()
-            cage = self.editor.session.cage(self.cage_id)
             self._layer(self.cage_id).preview(self.cage_id, result.boundary)
-            if cage.space == "spatial":     # moved times show in the tracks once committed
-                self.editor.spatial.preview_points(cage.point_indices, result.values)
+            self.editor.spatial.preview_points(result.rows, result.values)
             self._preview_ms = (time.perf_counter() - start) * 1e3
+            self.solver.shown()           # the next solve runs while the view paints
             self._shown += 1
             self.previewed.emit(result.request)
             self._report(result)

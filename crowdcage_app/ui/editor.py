@@ -3,9 +3,11 @@
 The :class:`Editor` turns gestures and actions into :class:`EditSession` calls and
 redraws both views when the scene announces a change; it never changes the scene
 itself.  Cage operations that build cages (lasso, append, crop, cut, merge, convert)
-run as jobs off the UI thread (:mod:`.jobs`); cheap ones (delete, sort, undo) run at
-once.  Failures reach :attr:`Editor.error` as a title and the session's one-line
-reason; the scene is then unchanged.
+and collision avoidance are prepared as jobs off the UI thread (:mod:`.jobs`,
+``session.prepare_*``, which change nothing) and committed on it; a cancelled one is
+dropped, so the scene and the undo/redo history stay as they were.  Cheap edits
+(delete, sort, undo) run at once.  Failures reach :attr:`Editor.error` as a title and
+the session's one-line reason; the scene is then unchanged.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from typing import Any
 import numpy as np
 from PySide6 import QtCore
 
-from ..edit.session import EditSession
+from ..edit.session import EditSession, Prepared
 from ..scene.model import SceneError
 from . import style
 from .cage_layer import CageLayer
@@ -182,20 +184,26 @@ class Editor(QtCore.QObject):
         return None
 
     # -- edits ------------------------------------------------------------------------------------
-    def run(self, what: str, fn: Callable[[], Any],
+    def run(self, what: str, prepare: Callable[[], Prepared],
             then: Callable[[Any], None] | None = None) -> bool:
-        """Run a session call as a job; ``then(result)`` on success; False when busy."""
-        def done(result: Any) -> None:
+        """Prepare an edit as a job, commit it here, then ``then(result)``; False when busy.
+
+        ``prepare`` is a ``session.prepare_*`` call: it runs off the UI thread and
+        changes nothing, so a cancelled job's edit is simply not committed.
+        """
+        def done(prepared: Prepared) -> None:
+            try:
+                result = self.session.commit(prepared)
+            except SceneError as exc:
+                self.error.emit(f"Cannot {what}", str(exc))
+                return
             if then is not None:
                 then(result)
             self.message.emit(f"{what}: done")
 
-        def cancelled(_: Any) -> None:
-            self.session.undo()     # the call completed after the cancel: take it back
-            self.message.emit(f"{what}: cancelled")
-
-        return self.jobs.run(f"{what.capitalize()}...", fn, done,
-                             lambda text: self.error.emit(f"Cannot {what}", text), cancelled)
+        return self.jobs.run(f"{what.capitalize()}...", prepare, done,
+                             lambda text: self.error.emit(f"Cannot {what}", text),
+                             lambda _: self.message.emit(f"{what}: cancelled"))
 
     def now(self, what: str, fn: Callable[[], Any]) -> Any:
         """Run a cheap session call on the UI thread; errors go to :attr:`error`."""
@@ -207,24 +215,25 @@ class Editor(QtCore.QObject):
 
     def lasso(self, space: str, polygon: np.ndarray, **options: Any) -> bool:
         """A new cage around the free points inside ``polygon`` (session ``lasso`` options)."""
-        return self.run("lasso", lambda: self.session.lasso(polygon, space=space, **options),
+        return self.run("lasso",
+                        lambda: self.session.prepare_lasso(polygon, space=space, **options),
                         lambda cage_id: self.select([cage_id]))
 
     def append(self, space: str, polygon: np.ndarray, cage_id: str | None = None) -> bool:
         cage_id = cage_id or self.target_cage(space, "append")
         return cage_id is not None and self.run(
-            "append", lambda: self.session.append(cage_id, polygon))
+            "append", lambda: self.session.prepare_append(cage_id, polygon))
 
     def crop(self, space: str, polygon: np.ndarray, cage_id: str | None = None) -> bool:
         cage_id = cage_id or self.target_cage(space, "crop")
         return cage_id is not None and self.run(
-            "crop", lambda: self.session.crop(cage_id, polygon))
+            "crop", lambda: self.session.prepare_crop(cage_id, polygon))
 
     def cut(self, space: str, line: np.ndarray, cage_id: str | None = None,
             ids: list[str] | None = None) -> bool:
         cage_id = cage_id or self.target_cage(space, "cut", line)
         return cage_id is not None and self.run(
-            "cut", lambda: self.session.cut(cage_id, line, ids),
+            "cut", lambda: self.session.prepare_cut(cage_id, line, ids),
             lambda halves: self.select(list(halves)))
 
     def merge(self, cages: list[str] | None = None, cage_id: str | None = None) -> bool:
@@ -232,7 +241,7 @@ class Editor(QtCore.QObject):
         if len(a_b) != 2:
             self.error.emit("Merge", "merge: select exactly two cages (Shift+click the second)")
             return False
-        return self.run("merge", lambda: self.session.merge(a_b[0], a_b[1], cage_id),
+        return self.run("merge", lambda: self.session.prepare_merge(a_b[0], a_b[1], cage_id),
                         lambda new: self.select([new]))
 
     def convert(self, cage_id: str | None = None, new_id: str | None = None) -> bool:
@@ -240,7 +249,7 @@ class Editor(QtCore.QObject):
         if cage_id is None:
             self.error.emit("Convert", "convert: select one cage first")
             return False
-        return self.run("convert", lambda: self.session.convert(cage_id, new_id),
+        return self.run("convert", lambda: self.session.prepare_convert(cage_id, new_id),
                         lambda new: self.select([new]))
 
     def delete(self, cages: list[str] | None = None) -> None:
@@ -258,8 +267,13 @@ class Editor(QtCore.QObject):
         self.sort_tracks("explicit", order=order)
 
     def resolve_collisions(self, **options: Any) -> bool:
-        """Collision avoidance over the whole scene, as a job (seconds on dense crowds)."""
-        return self.run("resolve collisions", lambda: self.session.avoid_collisions(**options),
+        """Collision avoidance over the whole scene, as a job (seconds on dense crowds).
+
+        A cancel stops the iterations at the next one (``cancel`` of the session call).
+        """
+        return self.run("resolve collisions",
+                        lambda: self.session.prepare_avoid_collisions(
+                            cancel=lambda: self.jobs.cancelled, **options),
                         lambda report: self.message.emit(
                             f"collisions: {report['pairs_closer_than_r_before']} close pairs "
                             f"before, {report['pairs_closer_than_r_after']} after"))

@@ -4,11 +4,11 @@
 it is still running after :data:`SHOW_AFTER_MS`, a window-modal progress dialog with a
 Cancel button appears.  The result comes back on the UI thread: ``done(result)``,
 ``failed(message)`` for a :class:`SceneError` (the one-line reason), or, when the
-user cancelled, ``cancelled(result)`` so the caller can undo what the function did: a
-Python thread cannot be stopped midway, so a cancelled job runs to its end and its
-effect is then taken back (an edit is undone, a loaded scene dropped, a saved
-temporary file removed).  One job runs at a time; :attr:`busy` tells the tools to
-wait.
+user cancelled, ``cancelled(result)``: a Python thread cannot be stopped midway, so a
+cancelled job runs to its end and its result is then dropped or taken back.  An edit
+is a prepared one (``session.prepare_*``) that is never committed; a loaded scene is
+dropped, a written file removed.  One job runs at a time; :attr:`busy` tells the
+tools to wait.
 """
 
 from __future__ import annotations
@@ -62,6 +62,11 @@ class JobRunner(QtCore.QObject):
     def busy(self) -> bool:
         return self._worker is not None
 
+    @property
+    def cancelled(self) -> bool:
+        """The running job was cancelled: a job that polls this can stop early."""
+        return self._cancelled
+
     def run(self, label: str, fn: Callable[[], Any], done: Callable[[Any], None],
             failed: Callable[[str], None], cancelled: Callable[[Any], None] | None = None
             ) -> bool:
@@ -101,7 +106,8 @@ class JobRunner(QtCore.QObject):
 
     def _close_dialog(self) -> None:
         if self._dialog is not None:
-            shown = self._dialog.isVisible()
+            # Its Cancel button hides the dialog before telling us: it was shown then too.
+            shown = self._dialog.isVisible() or self._dialog.wasCanceled()
             self._dialog.canceled.disconnect(self.cancel)
             self._dialog.close()
             self._dialog.deleteLater()

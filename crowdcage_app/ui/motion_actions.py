@@ -74,7 +74,7 @@ class MotionActions(QtCore.QObject):
                 window.actions["skeletons"].setChecked(True)     # show what was attached
 
         return editor.run(f"attach {Path(path).name} to {who}",
-                          lambda: session.attach_clip(Path(path), characters), done)
+                          lambda: session.prepare_attach_clip(Path(path), characters), done)
 
     # -- export ---------------------------------------------------------------------------------
     def export_bvh_dialog(self) -> None:

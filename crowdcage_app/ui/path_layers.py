@@ -10,6 +10,11 @@ only every ``stride``-th frame (and each path's last one) is drawn; the view pic
 stride from the pixel size (:func:`lod_stride`): a path drawn with its points 2-3
 pixels apart looks the same.  Drawing every fourth frame of the 230,600-point
 Table 2 crowd takes about 7 ms a repaint instead of 23 ms.
+
+A drag preview draws coarser still (:meth:`PathLayers.set_coarser`): every other drawn
+frame of each run of a curve (:func:`coarser_run`), found from the drawn rows alone, so
+starting and ending a preview regroups nothing of the crowd.  Each curve's x and y are
+contiguous arrays, which keeps pyqtgraph's bounds scan of a repaint cheap.
 """
 
 from __future__ import annotations
@@ -65,6 +70,35 @@ def group_run(kept: np.ndarray, same_path: np.ndarray, in_group: np.ndarray
     return kept[pos], segment[pos]
 
 
+def coarser_run(rows: np.ndarray, connect: np.ndarray, factor: int
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Every ``factor``-th of a curve's rows along each run, and each run's two ends.
+
+    A run is a stretch of rows joined by segments (``connect`` true); its ends are
+    kept, so paths stay unbroken where they meet another curve.  Between two kept
+    rows every segment was drawn, except after a run's end: the kept rows' own
+    ``connect`` values are the new ones.
+
+    Parameters
+    ----------
+    rows, connect : (r,) int64, (r,) bool
+        A curve as :func:`group_run` makes it.
+    factor : int
+
+    Returns
+    -------
+    rows : (q,) int64
+    connect : (q,) bool
+    """
+    if factor <= 1 or not len(rows):
+        return rows, connect
+    place = np.arange(len(rows))
+    starts = np.r_[True, ~connect[:-1]]
+    run_start = np.maximum.accumulate(np.where(starts, place, 0))
+    kept = np.flatnonzero(((place - run_start) % factor == 0) | ~connect)
+    return rows[kept], connect[kept]
+
+
 class PathLayers:
     """The path curves of one plot; :meth:`rebuild` regroups, :meth:`set_points` moves.
 
@@ -78,19 +112,34 @@ class PathLayers:
         self.free = self._curve(0)
         self.selection = self._curve(3)
         self.cages: list[pg.PlotCurveItem] = []
-        # Rows and connect arrays of the free curve, each cage curve, the selection.
+        # Rows and connect of each curve (free, each cage, the selection): as grouped by
+        # the last rebuild, and as drawn (coarser during a preview).
+        self._runs: list[tuple[np.ndarray, np.ndarray]] = []
         self._rows: list[np.ndarray] = []
         self._connect: list[np.ndarray] = []
 
     def _curve(self, z: float) -> pg.PlotCurveItem:
         curve = pg.PlotCurveItem(antialias=False, skipFiniteCheck=True)
+        # Line segments from the arrays (drawLines) instead of a QPainterPath: a tenth of
+        # the set-up, and the same pixels for the opaque pens of the paths.
+        curve.setSegmentedLineMode("on")
         curve.setZValue(z)
         self.plot.addItem(curve)
         return curve
 
+    @property
+    def curves(self) -> list[pg.PlotCurveItem]:
+        """The free curve, one curve per cage, the selection curve (drawing order)."""
+        return [self.free] + self.cages + [self.selection]
+
+    @property
+    def rows(self) -> np.ndarray:
+        """``(r,) int64`` every row drawn now (a row may repeat)."""
+        return np.concatenate(self._rows) if self._rows else np.zeros(0, dtype=np.int64)
+
     def rebuild(self, points: np.ndarray, offsets: np.ndarray, owner: np.ndarray,
                 stride: int, pens: list[QtGui.QPen], selected: np.ndarray,
-                selection_pen: QtGui.QPen) -> None:
+                selection_pen: QtGui.QPen, coarser: int = 1) -> None:
         """Regroup the curves.
 
         Parameters
@@ -105,6 +154,8 @@ class PathLayers:
             One for the free curve, then one per cage group.
         selected : (N,) bool
             Characters drawn again on top with ``selection_pen``.
+        coarser : int
+            As :meth:`set_coarser`.
         """
         kept = lod_indices(offsets, stride) if len(points) else np.zeros(0, dtype=np.int64)
         char = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))[kept]
@@ -114,20 +165,23 @@ class PathLayers:
             self.cages.append(self._curve(1 + 0.001 * len(self.cages)))
         while len(self.cages) > len(pens) - 1:
             self.plot.removeItem(self.cages.pop())
-        runs = [group_run(kept, same_path, group == g) for g in range(-1, len(pens) - 1)]
-        runs.append(group_run(kept, same_path, selected[char]))
-        self._rows = [rows for rows, _ in runs]
-        self._connect = [connect for _, connect in runs]
-        for curve, p in zip([self.free] + self.cages + [self.selection], pens + [selection_pen]):
+        self._runs = [group_run(kept, same_path, group == g) for g in range(-1, len(pens) - 1)]
+        self._runs.append(group_run(kept, same_path, selected[char]))
+        for curve, p in zip(self.curves, pens + [selection_pen]):
             curve.setPen(p)
+        self.set_coarser(coarser)
         self.set_points(points)
 
+    def set_coarser(self, factor: int) -> None:
+        """From the next :meth:`set_points` on, draw ``factor`` times fewer frames (1: all)."""
+        coarse = [coarser_run(rows, connect, factor) for rows, connect in self._runs]
+        self._rows = [rows for rows, _ in coarse]
+        self._connect = [connect for _, connect in coarse]
+
     def set_points(self, points: np.ndarray) -> None:
-        """New coordinates for the same rows (a drag preview or a committed edit)."""
-        for curve, rows, connect in zip([self.free] + self.cages + [self.selection],
-                                        self._rows, self._connect):
+        """New coordinates ``(P, 2)`` for the same rows (a drag preview or a committed edit)."""
+        for curve, rows, connect in zip(self.curves, self._rows, self._connect):
             if len(rows):
-                xy = points[rows]
-                curve.setData(xy[:, 0], xy[:, 1], connect=connect)
+                curve.setData(points[rows, 0], points[rows, 1], connect=connect)
             else:
                 curve.setData([], [])

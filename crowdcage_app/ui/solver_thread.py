@@ -7,6 +7,18 @@ while it was busy are dropped: the newest positions win), then the end of the
 gesture.  Each result carries its gesture and request numbers, so the UI can drop
 results of a cancelled gesture or older than one it already shows.
 
+A move names the enclosed points whose new positions the UI will draw (``rows``): a
+preview computes only those, a few percent of a big cage's points, since the spatial
+view draws paths decimated during a drag.  The full update product of every enclosed
+point is left to the commit.
+
+Previews are paced by the UI: after sending one, the worker solves the next targets,
+or snaps back on release, only once the UI says it has drawn it
+(:meth:`SolverThread.shown`).  A preview the UI has no time to draw would be thrown
+away, and on a small machine the worker's numpy and Python work takes the CPU, the
+memory bandwidth and the GIL the UI needs to draw.  The UI says so right after handing
+the preview to the views, so the next solve runs while the view paints.
+
 The worker also commits: on release it runs the snapback and ``session.apply_drag``
 (one undo step, the same as ``session.release``), so the scene's change
 notifications reach the UI thread as queued Qt signals (see :mod:`.scene_events`).
@@ -26,6 +38,7 @@ from PySide6 import QtCore
 from ..edit.session import EditSession
 from ..edit.spatial_edit import EditError
 from ..scene.model import SceneError
+from ..solve.threads import one_blas_thread
 
 
 @dataclass(frozen=True)
@@ -40,10 +53,12 @@ class SolveResult:
         A preview of a move, the drag committed as it is, or the release
         (snapped back and committed).
     boundary : (m, 2) float64
-    values : (k, 2) or (k,) float64
-        For a preview, the new positions (spatial cage) or times (temporal cage) of
-        the enclosed points (rows ``cage.point_indices``) for ``boundary``; empty
-        once committed (the scene holds them).
+    rows : (s,) int64
+        For a preview, the positions in ``cage.point_indices`` of the enclosed points
+        in ``values`` (those the move asked for); empty once committed.
+    values : (s, 2) float64
+        For a preview of a spatial cage, the exact new positions of those points for
+        ``boundary``; empty once committed (the scene holds them).
     timings : dict
         ``solve_ms``, ``update_ms`` and, for a release, ``snapback_ms``.
     info : dict
@@ -55,6 +70,7 @@ class SolveResult:
     request: int
     kind: str
     boundary: np.ndarray
+    rows: np.ndarray
     values: np.ndarray
     timings: dict[str, float]
     info: dict[str, Any] = field(default_factory=dict)
@@ -90,13 +106,15 @@ class SolverThread(QtCore.QThread):
         self._gesture_no = 0
         self._request_no = 0
         self._begin: tuple | None = None
-        self._targets: tuple[int, np.ndarray] | None = None
+        self._targets: tuple[int, np.ndarray, np.ndarray] | None = None
         self._finish: str | None = None
+        self._unseen = False        # a preview was sent that the UI has not drawn yet
         self._busy = False
         # Owned by the worker thread:
         self._session: EditSession | None = None
         self._gesture = None        # the session's SpatialGesture or TemporalGesture
         self._boundary: np.ndarray | None = None
+        self._watched: tuple[np.ndarray, Any] | None = None    # rows, their AffinePoints
         self._solve_ms = 0.0
 
     # -- requests (UI thread) ---------------------------------------------------------------
@@ -110,11 +128,17 @@ class SolverThread(QtCore.QThread):
             self._cv.notify()
             return self._gesture_no
 
-    def move(self, targets: np.ndarray) -> int:
-        """New targets ``(h, 2)`` for the dragged handles; returns the request number."""
+    def move(self, targets: np.ndarray, rows: np.ndarray) -> int:
+        """New targets ``(h, 2)`` for the dragged handles; returns the request number.
+
+        ``rows (s,)``: positions in the spatial cage's ``point_indices`` of the points
+        to preview (empty for none, and for a temporal cage); the worker keeps the
+        selection of the rows while the same array comes back.
+        """
         with self._cv:
             self._request_no += 1
-            self._targets = (self._request_no, np.asarray(targets, dtype=np.float64).reshape(-1, 2))
+            self._targets = (self._request_no,
+                             np.asarray(targets, dtype=np.float64).reshape(-1, 2), rows)
             self._cv.notify()
             return self._request_no
 
@@ -130,11 +154,18 @@ class SolverThread(QtCore.QThread):
             self._finish = kind
             self._cv.notify()
 
+    def shown(self) -> None:
+        """The UI has drawn the last preview: the worker may solve the newest targets."""
+        with self._cv:
+            self._unseen = False
+            self._cv.notify()
+
     def cancel(self) -> None:
         """Forget the gesture in flight; results still on their way are stale."""
         with self._cv:
             self._gesture_no += 1
             self._begin = self._targets = self._finish = None
+            self._unseen = False
             self._cv.notify()
 
     @property
@@ -157,23 +188,34 @@ class SolverThread(QtCore.QThread):
         self.wait()
 
     # -- worker --------------------------------------------------------------------------
+    def _next_step(self) -> str | None:
+        """``"begin"``, ``"move"``, ``"finish"``, or None to wait (called locked)."""
+        if self._begin is not None:
+            return "begin"
+        if self._unseen:
+            return None                    # the UI is drawing the last preview
+        if self._targets is not None:
+            return "move"
+        return "finish" if self._finish is not None else None
+
     def run(self) -> None:  # noqa: D102 - QThread entry point
         while True:
             with self._cv:
-                while not self._stop and self._begin is None and self._targets is None \
-                        and self._finish is None:
+                while not self._stop and (step := self._next_step()) is None:
                     self._busy = False
                     self._cv.wait()
                 if self._stop:
                     return
                 self._busy = True
                 number = self._gesture_no
-                begin, targets, finish = self._begin, self._targets, None
+                begin, targets, finish = self._begin, None, None
                 self._begin = None
-                if begin is None:
-                    self._targets = None
-                    if targets is None:
-                        finish, self._finish = self._finish, None
+                if step == "begin":
+                    self._unseen = False       # a new gesture: nothing of it is on screen
+                elif step == "move":
+                    targets, self._targets = self._targets, None
+                else:
+                    finish, self._finish = self._finish, None
             try:
                 if begin is not None:
                     self._start(begin)
@@ -190,22 +232,38 @@ class SolverThread(QtCore.QThread):
 
     def _start(self, begin: tuple) -> None:
         number, session, cage_id, handles, pins = begin
-        self._gesture = None
+        self._gesture = self._watched = None
         self._session = session
         gesture = session.begin_drag(cage_id, handles, pins)
         self._gesture, self._boundary = gesture, gesture.now.copy()
         self.ready.emit(number, gesture.dragged_start.copy())
 
-    def _move(self, number: int, request: int, targets: np.ndarray) -> None:
+    def _move(self, number: int, request: int, targets: np.ndarray, rows: np.ndarray) -> None:
         if self._gesture is None:
             return
         start = time.perf_counter()
         self._boundary = self._gesture.solve(targets)
         self._solve_ms = _ms(start)
         start = time.perf_counter()
-        values = self._gesture.values(self._boundary)
-        self.solved.emit(SolveResult(number, request, "drag", self._boundary, values,
+        values = self._preview_values(rows)
+        with self._cv:
+            self._unseen = number == self._gesture_no     # a cancelled gesture's is not drawn
+        self.solved.emit(SolveResult(number, request, "drag", self._boundary, rows, values,
                                      {"solve_ms": self._solve_ms, "update_ms": _ms(start)}))
+
+    def _preview_values(self, rows: np.ndarray) -> np.ndarray:
+        """``(s, 2)`` new positions of the enclosed points ``rows`` for the solved boundary.
+
+        ``gesture.values`` restricted to ``rows``: the same affine map of the boundary.
+        """
+        if not len(rows):
+            return np.zeros((0, 2))
+        if self._watched is None or self._watched[0] is not rows:
+            self._watched = (rows, self._gesture.enclosed.take(rows))
+        # A second BLAS thread would wait for the core the UI paints on (24 against
+        # 1.3 ms for 30,600 rows of the Table 2 (d) cage on a busy 2-core machine).
+        with one_blas_thread():
+            return self._watched[1](self._boundary)
 
     def _end(self, number: int, kind: str) -> None:
         gesture, session = self._gesture, self._session
@@ -229,4 +287,4 @@ class SolverThread(QtCore.QThread):
             session.end_drag()
         timings["update_ms"] = _ms(start)
         self.solved.emit(SolveResult(number, self._request_no, kind, boundary,
-                                     np.zeros((0, 2)), timings, info))
+                                     np.zeros(0, dtype=np.int64), np.zeros((0, 2)), timings, info))

@@ -4,8 +4,10 @@ Paths are a handful of curves (:mod:`.path_layers`): free points, one curve per 
 that cage's colour, and the selected characters on top in the selection colour.  When
 anything is selected, everything outside the selection is drawn faded.  The view only
 draws: it reads the scene it is given and never changes it.  :meth:`refresh` redraws
-after an edit without re-framing; :meth:`preview_points` draws moved points that are
-not in the scene yet (a drag in progress).
+after an edit without re-framing.  A drag in progress is drawn over the scene
+(:meth:`begin_preview`, :meth:`preview_points`); a frame needs new positions only for
+the moved rows the view draws (:attr:`SpatialView.preview_rows`), a few percent of a
+big cage's points, so the solver thread computes just those.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ LINK_RGB = (60, 60, 60)
 FADE = 0.7   # how far a faded cage colour is blended towards white
 PREVIEW_COARSER = 2        # a drag preview draws paths this many times coarser
 GLYPH_INTERVAL_S = 0.1     # during a preview, glyphs follow at most this often
+GLYPH_WINDOW = 1.5         # a glyph's two frames lie within this many frame intervals of its time
 
 
 def faded_rgb(rgb: tuple[int, int, int]) -> tuple[int, int, int]:
@@ -45,11 +48,41 @@ def cage_owner(scene: Scene) -> np.ndarray:
     return owner
 
 
+class _Preview:
+    """A drag in progress: the drawn points with some rows moved; the scene is untouched.
+
+    Parameters
+    ----------
+    points : (P, 2) float64
+        The scene's points, copied once: a frame writes only the rows it carries.
+    indices : (k,) int64
+        The rows the drag moves (a cage's ``point_indices``).
+    stride : int
+        The view's level of detail its curves are grouped at.
+    """
+
+    def __init__(self, points: np.ndarray, indices: np.ndarray, stride: int) -> None:
+        self.indices = indices
+        self.stride = stride
+        self.points = points.copy()
+        self.where = np.full(len(points), -1, dtype=np.int64)   # (P,) place in indices, or -1
+        self.where[indices] = np.arange(len(indices))
+        self.watched: np.ndarray | None = None    # see SpatialView.preview_rows; None: stale
+
+    def set(self, positions: np.ndarray, values: np.ndarray) -> None:
+        """New positions ``values (s, 2)`` of the rows ``indices[positions]``."""
+        self.points[self.indices[positions]] = values
+
+
 class SpatialView(pg.PlotWidget):
     """Top-down view of the ground plane (metres, y up, equal aspect)."""
 
     def __init__(self, parent: QtWidgets.QWidget | None = None) -> None:
         super().__init__(parent, background=style.BACKGROUND)
+        # Repaint the whole viewport, not the union of the changed items' rectangles:
+        # the paths span the view, and drawing them through such a clip region took
+        # four times as long (Table 2 (d) crowd: 6.6 against 1.8 ms a drag frame).
+        self.setViewportUpdateMode(QtWidgets.QGraphicsView.ViewportUpdateMode.FullViewportUpdate)
         self.setAspectLocked(True)
         self.showGrid(x=True, y=True, alpha=0.15)
         self.setLabel("bottom", "x", units="m")
@@ -67,12 +100,12 @@ class SpatialView(pg.PlotWidget):
         self.addItem(self.characters)
         self._obstacles: list[QtWidgets.QGraphicsPolygonItem] = []
         self.scene_data: Scene | None = None
-        self._points = np.zeros((0, 2))     # what is drawn: the scene's points or a preview
+        self._preview: _Preview | None = None    # a drag drawn over the scene's points
         self._time = 0.0
         self._stride = 1
-        self._previewing = False
         self._glyphs_at = 0.0
         self._step_m = 0.0
+        self._glyph_window = 0.0    # seconds around the time that hold the glyphs' frames
         self._colors: Mapping[str, int] = {}
         self._selected_cages: frozenset[str] = frozenset()
         self._selected_characters = np.zeros(0, dtype=np.int64)
@@ -88,7 +121,7 @@ class SpatialView(pg.PlotWidget):
     def set_scene(self, scene: Scene) -> None:
         """Show ``scene`` (the view keeps a reference), rebuild obstacles, frame it all."""
         self.scene_data = scene
-        self._points = scene.points
+        self._preview = None
         self._selected_characters = np.zeros(0, dtype=np.int64)
         for item in self._obstacles:
             self.removeItem(item)
@@ -105,6 +138,8 @@ class SpatialView(pg.PlotWidget):
         inside[scene.offsets[1:-1] - 1] = False
         steps = np.hypot(*np.diff(scene.points, axis=0)[inside].T) if inside.any() else []
         self._step_m = float(np.median(steps)) if len(steps) else 0.0
+        intervals = np.diff(scene.times)[inside]
+        self._glyph_window = GLYPH_WINDOW * float(intervals.max()) if len(intervals) else 0.0
         self.fit()
         self._stride = self._wanted_stride()
         self.refresh()
@@ -118,11 +153,13 @@ class SpatialView(pg.PlotWidget):
         self.refresh()
 
     def refresh(self) -> None:
-        """Redraw everything from the scene after an edit, keeping the view's range."""
+        """Redraw everything from the scene after an edit, keeping the view's range.
+
+        A preview in progress stays, regrouped at its coarser detail.
+        """
         scene = self.scene_data
         if scene is None:
             return
-        self._points = scene.points
         anything = bool(self._selected_cages) or len(self._selected_characters) > 0
         free = style.faded_pen() if anything else style.path_pen()
         pens = [free]
@@ -132,63 +169,110 @@ class SpatialView(pg.PlotWidget):
             pens.append(style.pen(rgb if focus else faded_rgb(rgb), 1.0))
         selected = np.zeros(scene.n_characters, dtype=bool)
         selected[self._selected_characters[self._selected_characters < scene.n_characters]] = True
-        stride = self._stride * (PREVIEW_COARSER if self._previewing else 1)
-        self.layers.rebuild(scene.points, scene.offsets, cage_owner(scene), stride, pens,
-                            selected, style.selection_pen(2.0))
+        preview = self._preview
+        self.layers.rebuild(self.drawn_points, scene.offsets, cage_owner(scene), self._stride,
+                            pens, selected, style.selection_pen(2.0),
+                            PREVIEW_COARSER if preview is not None else 1)
+        if preview is not None:
+            preview.stride, preview.watched = self._stride, None
         self._draw_links()
         self.set_time(self._time)
 
     def refresh_points(self) -> None:
         """Redraw after the scene's points moved (same cages); ends a preview."""
-        if self.scene_data is None:
+        scene = self.scene_data
+        if scene is None:
             return
-        self._points = self.scene_data.points
-        if self._previewing:
-            self._previewing = False
-            self.refresh()           # back to the full level of detail
+        preview, self._preview = self._preview, None
+        if preview is not None and preview.stride != self._stride:
+            self.refresh()               # zoomed during the drag: regroup at the new detail
             return
-        self.layers.set_points(self._points)
+        if preview is not None:
+            self.layers.set_coarser(1)   # back to the full detail
+        self.layers.set_points(scene.points)
         self._draw_links()
         self.set_time(self._time)
 
-    def preview_points(self, indices: np.ndarray, points: np.ndarray) -> None:
-        """Draw ``points (k, 2)`` at scene rows ``indices`` without changing the scene.
+    # -- drag preview ------------------------------------------------------------------
+    def begin_preview(self, indices: np.ndarray) -> None:
+        """Start drawing a drag of the scene rows ``indices`` (a cage's ``point_indices``).
 
-        The other rows show the scene.  While a preview lasts, paths are drawn
-        :data:`PREVIEW_COARSER` times coarser and the glyphs follow every
-        :data:`GLYPH_INTERVAL_S`: a moving picture needs less detail than a still one,
-        and the frame rate is what the animator feels.  :meth:`refresh_points` ends it.
+        While the preview lasts, paths are drawn :data:`PREVIEW_COARSER` times coarser
+        and the glyphs follow every :data:`GLYPH_INTERVAL_S`: a moving picture needs
+        less detail than a still one, and the frame rate is what the animator feels.
+        A zoom keeps the preview's detail until the drag ends.  :meth:`refresh_points`
+        ends it.
         """
         scene = self.scene_data
         if scene is None:
             return
-        if self._points is scene.points:
-            self._points = scene.points.copy()
-        self._points[indices] = points
-        if not self._previewing:
-            self._previewing = True
-            points_now, self._points = self._points, scene.points
-            self.refresh()
-            self._points = points_now
-        self.layers.set_points(self._points)
+        self._preview = _Preview(scene.points, indices, self._stride)
+        self.layers.set_coarser(PREVIEW_COARSER)     # drawn from the first frame on
+
+    @property
+    def preview_rows(self) -> np.ndarray:
+        """``(s,) int64`` positions in the previewed ``indices`` that a frame draws.
+
+        The moved rows among the drawn ones: the paths' rows at the preview's detail,
+        the ends of the interaction links, and the frames around the current time that
+        the glyphs lie between.  Empty without a preview; made again when the detail
+        or the time changes.  A frame needs the new positions of these rows only.
+        """
+        preview = self._preview
+        if preview is None:
+            return np.zeros(0, dtype=np.int64)
+        if preview.watched is None:
+            preview.watched = self._watched_rows(preview)
+        return preview.watched
+
+    def _watched_rows(self, preview: _Preview) -> np.ndarray:
+        scene, inter = self.scene_data, self.scene_data.spatial
+        # positions_at reads, for each character, the two frames around the time only.
+        wanted = np.abs(scene.times[preview.indices] - self._time) <= self._glyph_window
+        for rows in (self.layers.rows, scene.offsets[inter.a] + inter.i,
+                     scene.offsets[inter.b] + inter.j):
+            place = preview.where[rows]
+            wanted[place[place >= 0]] = True
+        return np.flatnonzero(wanted)
+
+    def preview_points(self, positions: np.ndarray, values: np.ndarray) -> None:
+        """Draw ``values (s, 2)`` at the previewed rows ``indices[positions]``.
+
+        ``positions`` are (some of) :attr:`preview_rows`; the scene does not change.
+        Nothing happens without a preview (:meth:`begin_preview`).
+        """
+        preview = self._preview
+        if preview is None:
+            return
+        preview.set(positions, values)
+        self.layers.set_points(preview.points)
         self._draw_links()
         now = time.perf_counter()
-        if now - self._glyphs_at >= GLYPH_INTERVAL_S:
+        # Glyphs only from a frame that carries the rows around the current time.
+        if positions is preview.watched and now - self._glyphs_at >= GLYPH_INTERVAL_S:
             self._glyphs_at = now
-            self.set_time(self._time)
+            self._draw_glyphs()
 
     @property
     def drawn_points(self) -> np.ndarray:
-        """``(P, 2)`` the positions drawn now (the scene's, or a preview)."""
-        return self._points
+        """``(P, 2)`` the positions drawn now: the scene's, or a drag preview's.
+
+        In a preview, the moved rows it does not draw (between its decimated frames)
+        keep the scene's positions.
+        """
+        scene = self.scene_data
+        if scene is None:
+            return np.zeros((0, 2))
+        return scene.points if self._preview is None else self._preview.points
 
     def _draw_links(self) -> None:
         scene, inter = self.scene_data, self.scene_data.spatial
         if not len(inter) or not self.links.isVisible():
             self.links.setData([], [])
             return
-        pa = self._points[scene.offsets[inter.a] + inter.i]
-        pb = self._points[scene.offsets[inter.b] + inter.j]
+        points = self.drawn_points
+        pa = points[scene.offsets[inter.a] + inter.i]
+        pb = points[scene.offsets[inter.b] + inter.j]
         xy = np.stack([pa, pb], axis=1).reshape(-1, 2)
         self.links.setData(xy[:, 0], xy[:, 1], connect="pairs")
 
@@ -200,14 +284,26 @@ class SpatialView(pg.PlotWidget):
 
     # -- time --------------------------------------------------------------------------
     def set_time(self, t: float) -> None:
-        """Draw each present character at time ``t`` as a triangle pointing along its path."""
+        """Draw each present character at time ``t`` as a triangle pointing along its path.
+
+        During a drag preview, a new time's glyphs wait for the next frame: it carries
+        the moved rows they lie between.
+        """
+        if self._preview is not None and float(t) != self._time:
+            self._preview.watched = None
+            self._glyphs_at = 0.0
+            self._time = float(t)
+            return
         self._time = float(t)
+        self._draw_glyphs()
+
+    def _draw_glyphs(self) -> None:
         scene = self.scene_data
         if scene is None or scene.n_points == 0:
             self.characters.setData([], [])
             return
-        drawn = scene if self._points is scene.points else dataclasses.replace(
-            scene, points=self._points)
+        drawn = scene if self._preview is None else dataclasses.replace(
+            scene, points=self._preview.points)
         pos, heading, present = positions_at(drawn, self._time)
         # pyqtgraph's triangle points up; turn it to the heading.
         angles = np.degrees(np.arctan2(heading[present, 1], heading[present, 0])) - 90.0
@@ -230,11 +326,8 @@ class SpatialView(pg.PlotWidget):
         stride = self._wanted_stride()
         if stride != self._stride and self.scene_data is not None:
             self._stride = stride
-            points = self._points
-            self.refresh()
-            if points is not self.scene_data.points:     # keep a preview in progress
-                self._points = points
-                self.layers.set_points(points)
+            if self._preview is None:    # a preview's frames carry the rows it draws now
+                self.refresh()
 
 
 class _Glyphs(pg.ScatterPlotItem):
