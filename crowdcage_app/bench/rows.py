@@ -37,11 +37,11 @@ milliseconds, each the median over ``repeat`` runs in this process:
 ``floor_ms``
     A bare numpy product of a random matrix the size of the row's MVC matrix
     (points x m, row-major float64) with an (m, 2) array, the floor the targets
-    refer to.  ``SpatialGesture`` stores its matrix transposed, which BLAS runs faster.
+    refer to; ``SpatialGesture.values`` runs this layout.
 ``floor_t_ms``, ``floor_t32_ms``
     The floor with the matrix stored transposed, ``(2, m) @ (m, points)`` (the layout
-    of ``SpatialGesture.values``), in float64 and in float32: the memory bandwidth
-    bound of a full update in either precision.
+    of a fast full update), in float64 and in float32: the memory bandwidth bound of a
+    full update in either precision.
 ``save_ms``, ``load_ms``
     The scene file (without cages) written and read.
 
@@ -160,8 +160,7 @@ class _Floors:
     """Bare products of a random matrix the size of a gesture's ``(k, m)`` rows.
 
     ``floor``: row-major float64 ``(k, m) @ (m, 2)``; ``floor_t``, ``floor_t32``:
-    transposed ``(2, m) @ (m, k)`` in float64 (the layout of ``SpatialGesture.values``)
-    and float32.
+    transposed ``(2, m) @ (m, k)`` in float64 and float32.
     """
 
     def __init__(self, k: int, m: int) -> None:

@@ -107,11 +107,6 @@ class SpatialGesture:
         rows = cage.padding[:, None] * cage.mvc
         self.values_now = scene.points[cage.point_indices]
         self.enclosed = AffinePoints(rows, self.values_now - rows @ self.now)
-        # The update product in the layout BLAS runs fastest for a (k, m) @ (m, 2)
-        # product: (2, m) @ (m, k) over contiguous rows (3.8 against 6.8 ms for
-        # 230,600 x 40 here, crowdcage-bench row d).
-        self._rows_t = np.ascontiguousarray(rows.T)
-        self._offsets_t = np.ascontiguousarray(self.enclosed.offsets.T)
         inter = scene.spatial
         motion, distance = interaction_terms(scene.points, scene.offsets, cage.point_indices,
                                              self.enclosed, inter.a, inter.i, inter.b, inter.j,
@@ -172,9 +167,12 @@ class SpatialGesture:
     def values(self, boundary: np.ndarray) -> np.ndarray:
         """Enclosed points ``(k, 2)`` for a boundary ``(m, 2)``: the update product.
 
-        The result is a transposed view; callers assign it into the scene's rows.
+        Row-major: a transposed copy of the rows would run this product in half the
+        time (3.8 against 7.8 ms for Table 2 row d) but costs more to make at every
+        press than the one full update of a gesture, its commit, saves (the editor
+        previews only the points it draws).
         """
-        return (np.asarray(boundary).T @ self._rows_t + self._offsets_t).T
+        return self.enclosed(np.asarray(boundary, dtype=np.float64))
 
     def mesh(self, boundary: np.ndarray) -> np.ndarray:
         """All mesh vertices ``(n, 2)`` for a boundary ``(m, 2)``."""

@@ -210,6 +210,7 @@ class CageSolver:
         Factorisations so far (two per :meth:`set_handles` with ``E_B``, else one).
     """
 
+    @one_blas_thread()
     def __init__(self, vertices: np.ndarray, triangles: np.ndarray,
                  basis: np.ndarray | sp.spmatrix, handles: AffinePoints, *,
                  handle_weights: np.ndarray | None = None, motion: LinearTerm | None = None,
