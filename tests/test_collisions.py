@@ -4,7 +4,6 @@ overlapping cages, time warps, the report, and clear refusals."""
 import numpy as np
 import pytest
 import shapely
-from scipy.spatial import cKDTree
 
 from crowdcage_app.edit.collision_edit import (Cancelled, CollisionError, ReplacePaths,
                                                avoid_collisions, bench_collisions,
@@ -15,7 +14,6 @@ from crowdcage_app.geometry.mvc import mean_value_coordinates
 from crowdcage_app.scene.fileformat import load_scene
 from crowdcage_app.scene.importers import import_trajectories
 from crowdcage_app.scene.model import Obstacles, Scene, SceneError, records_equal
-from crowdcage_app.scene.sampling import positions_at
 from crowdcage_app.scene.validate import first_time_reversal, validate
 from crowdcage_app.solve.collision_detect import (ObstacleField, Tracks, closest_approach,
                                                   detect_collisions)
@@ -49,24 +47,24 @@ def straight(start, velocity, duration, t0=0.0):
 
 
 def close_pairs(scene, points, times, radius):
-    """Pairs closer than ``radius`` at some frame time, found without the module under test.
+    """Pairs closer than ``radius`` at some frame time of either, found without the module under test.
 
-    Every character is placed at every frame time of any character (``positions_at``
-    interpolates), so each frame of both members of a pair is checked against the
-    other one; the scenes here share one frame clock, so these are exactly the frame
-    times of the pair.
+    Every frame of each character is checked against every other character linearly
+    interpolated onto its time (while present): exactly the frame times of each pair,
+    also once time warps have taken the characters off a shared clock.
     """
-    edited = scene.copy()
-    edited.points, edited.times = points, times
+    frames = [np.arange(scene.offsets[c], scene.offsets[c + 1]) for c in range(scene.n_characters)]
     pairs = set()
-    for t in np.unique(times):
-        pos, _, present = positions_at(edited, float(t))
-        rows = np.flatnonzero(present)
-        if len(rows) < 2:
-            continue
-        for i, j in cKDTree(pos[rows]).query_pairs(radius):
-            if np.hypot(*(pos[rows[i]] - pos[rows[j]])) < radius:
-                pairs.add((int(min(rows[i], rows[j])), int(max(rows[i], rows[j]))))
+    for c, fc in enumerate(frames):
+        t = times[fc]
+        for d, fd in enumerate(frames):
+            if d == c or times[fd[-1]] < t[0] or times[fd[0]] > t[-1]:
+                continue
+            present = (t >= times[fd[0]]) & (t <= times[fd[-1]])
+            x = np.interp(t[present], times[fd], points[fd, 0])
+            y = np.interp(t[present], times[fd], points[fd, 1])
+            if (np.hypot(points[fc[present], 0] - x, points[fc[present], 1] - y) < radius).any():
+                pairs.add((min(c, d), max(c, d)))
     return pairs
 
 
@@ -154,6 +152,8 @@ def test_crossing_paths_stay_smooth_and_timing_is_unchanged(crossing, crossing_r
         assert np.array_equal(times, crossing.times)
     else:
         assert first_time_reversal(times, crossing.offsets) is None
+        ratio = np.delete(np.diff(times) / np.diff(crossing.times), crossing.offsets[1:-1] - 1)
+        assert ratio.min() >= 0.3 and ratio.max() <= 3.0    # the temporal snapback range
     before, after = turning_change(crossing, crossing.points), turning_change(crossing, points)
     # No kink: the turning angle changes by at most ~4 degrees from one frame to the next
     # (before: 0.3 degrees), and for a typical character about as little as before.
@@ -178,13 +178,17 @@ def test_the_report_names_every_collision_and_choice(crossing, crossing_resolved
     first = report["found"][0]
     assert {first["a"], first["b"]} <= ids and first["t_start"] <= first["t_min"] <= first["t_end"]
     choices = report["choices"]
-    assert {c["strategy"] for c in choices} <= {"spatial", "temporal", "cleared"}
-    for outcome in ("spatial", "temporal", "cleared"):
+    assert {c["strategy"] for c in choices} <= {"spatial", "temporal", "cleared", "yield"}
+    for outcome in ("spatial", "temporal", "cleared", "yield"):
         assert report["strategy_counts"][outcome] == sum(c["strategy"] == outcome for c in choices)
     assert all(np.asarray(c["cages"]).shape == (2, 4, 2) for c in choices if c["strategy"] == "spatial")
-    assert all(c["slowed"] in ids and c["delay_s"] > 0 for c in choices if c["strategy"] == "temporal")
+    assert all(c["slowed"] in ids and c["delay_s"] > 0 for c in choices
+               if c["strategy"] in ("temporal", "yield"))
+    # Only auto lets groups yield to each other, before any cage.
+    assert (report["strategy_counts"]["yield"] > 0) == (report["strategy"] == "auto")
     assert 1 <= report["iterations"] <= 50 and report["wall_ms"] > 0
-    assert (report["time_shift"]["max_s"] == 0.0) == (report["strategy_counts"]["temporal"] == 0)
+    warps = report["strategy_counts"]["temporal"] + report["strategy_counts"]["yield"]
+    assert (report["time_shift"]["max_s"] == 0.0) == (warps == 0)
 
 
 def test_a_translated_rectangle_moves_its_points_through_their_mvc_by_the_translation(
@@ -198,6 +202,24 @@ def test_a_translated_rectangle_moves_its_points_through_their_mvc_by_the_transl
     inside = weights @ cage
     d = np.array([0.1, -0.07])
     assert np.allclose(mean_value_coordinates(inside, cage) @ (cage + d), inside + d, atol=1e-12)
+
+
+def test_crossing_at_half_a_metre_is_cleared_once_walkers_yield(crossing):
+    # Files 1 m apart are too dense for a walker to be pushed through at r = 0.5
+    # (it needs 2 r / cos 45 deg = 1.41 m): the cages alone leave collisions, auto
+    # lets the later arrivals wait first.
+    points, times, report = avoid_collisions(crossing, 0.5)
+    assert report["strategy"] == "auto" and report["strategy_counts"]["yield"] > 0
+    assert report["converged"] and report["pairs_closer_than_r_after"] == 0
+    assert close_pairs(crossing, points, times, 0.5) == set()
+    assert report["collisions"]["found"] == report["collisions"]["fixed"] == 559
+    assert first_time_reversal(times, crossing.offsets) is None
+    ratio = np.delete(np.diff(times) / np.diff(crossing.times), crossing.offsets[1:-1] - 1)
+    assert ratio.min() >= 0.3 and ratio.max() <= 3.0
+    assert turning_change(crossing, points).max() < 0.07
+    walls = shapely.union_all([shapely.Polygon(crossing.obstacles.polygon(o))
+                               for o in range(len(crossing.obstacles))])
+    assert shapely.distance(walls, shapely.points(points)).min() >= 0.5 - 1e-9
 
 
 # -- real data -----------------------------------------------------------------------------
@@ -419,3 +441,4 @@ def test_bench_reports_time_and_pairs_left():
     result = bench_collisions(CROSSING, radius=0.3)
     assert result["pairs_closer_than_r_before"] == 422 and result["pairs_closer_than_r_after"] == 0
     assert result["collision_ms"] > 0 and result["characters"] == 100
+    assert result["strategy"] == "auto"     # what an animator gets by default

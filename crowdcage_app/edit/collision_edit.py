@@ -22,14 +22,15 @@ import numpy as np
 
 from ..scene.model import Cage, Scene
 from ..solve.collision_detect import Collisions, CollisionError, ObstacleField, expand_ranges
-from ..solve.collision_resolve import (CLEARED, NONE, SPATIAL, STRATEGIES, TEMPORAL, RelaxLog,
-                                       RelaxParams, relax)
+from ..solve.collision_resolve import (CLEARED, NONE, SPATIAL, STRATEGIES, TEMPORAL, YIELD,
+                                       RelaxLog, RelaxParams, relax)
 from .history import Command
 
 __all__ = ["Cancelled", "CollisionError", "ReplacePaths", "avoid_collisions",
            "bench_collisions", "resolve_cage_overlap"]
 
-_OUTCOME = {SPATIAL: "spatial", TEMPORAL: "temporal", NONE: "none", CLEARED: "cleared"}
+_OUTCOME = {SPATIAL: "spatial", TEMPORAL: "temporal", NONE: "none", CLEARED: "cleared",
+            YIELD: "yield"}
 #: What to do with the cages of an overlap afterwards (the session builds them).
 KEEP = ("original", "merged")
 
@@ -181,7 +182,7 @@ def resolve_cage_overlap(scene: Scene, cage_ids: Sequence[str], radius: float,
 
 
 def bench_collisions(scene_path: str | Path = "sample_scenes/crossing.crowd",
-                     radius: float = 0.5, strategy: str = "spatial") -> dict[str, Any]:
+                     radius: float = 0.5, strategy: str = "auto") -> dict[str, Any]:
     """Time collision avoidance on a scene file (the paper's Figure 8 figure).
 
     Parameters
@@ -191,7 +192,8 @@ def bench_collisions(scene_path: str | Path = "sample_scenes/crossing.crowd",
         from the repository.
     radius : float
     strategy : str
-        Default ``"spatial"``: the paper's method, which its 4 s refer to.
+        Default ``"auto"``, what an animator gets from :func:`avoid_collisions`
+        (``"spatial"`` is the paper's method alone, which its 4 s refer to).
 
     Returns
     -------

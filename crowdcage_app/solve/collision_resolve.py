@@ -67,6 +67,14 @@ Time warps (:func:`delay_options`, beyond the paper)
     whichever collider needs less; the slowed collider's cage (it and its coherent
     neighbours) slows down with it, so that a group waits together.
 
+Yield stage (``strategy="auto"``, :mod:`.collision_warp`)
+    Before the first iteration, where groups cross, the later arrivals wait: each
+    character is delayed through its conflict zone just enough to pass the ones that
+    reached theirs earlier, a follower at least as long as the one ahead, eased in and
+    out within the snapback range.  Crossing files too dense to push through then
+    interleave in time, and the cages only part what is left (head-on pairs above
+    all).  The collisions it parts are reported as YIELD.
+
 Auto rule (``strategy="auto"``)
     Both are priced in metres of deviation from where the characters were at the same
     moment, summed over the characters that move.  Spatial: the ``n_a + n_b`` members
@@ -87,24 +95,15 @@ from typing import Callable
 
 import numpy as np
 
-from ..geometry.padding import smoothstep
 from ..scene.paths import rotate90
 from .collision_detect import (Collisions, CollisionError, ObstacleField, Tracks,
                                detect_collisions, expand_ranges, group_reduce,
                                point_segment_distance, segment_distance)
+from .collision_warp import EASE_SLOPE, YieldParams, ease, shift_conflicts, yield_delays, yield_times
 
 STRATEGIES = ("auto", "spatial", "temporal")
 #: Per-collision outcome codes in :attr:`RelaxLog.handled`.
-SPATIAL, TEMPORAL, NONE, CLEARED = 0, 1, -1, 2
-#: Largest slope of :func:`ease` (at 1/2): 1.5 * 1.5.
-EASE_SLOPE = 2.25
-
-
-def ease(x: np.ndarray) -> np.ndarray:
-    """``smoothstep(smoothstep(x))``: 0 to 1 with zero first and second derivative at the ends."""
-    return smoothstep(smoothstep(x))
-
-
+SPATIAL, TEMPORAL, NONE, CLEARED, YIELD = 0, 1, -1, 2, 3
 def window_weights(t: np.ndarray, t0: np.ndarray, t1: np.ndarray, ramp: np.ndarray) -> np.ndarray:
     """Blend weight at times ``t`` of a push over ``[t0, t1]`` easing out over ``ramp``.
 
@@ -137,6 +136,7 @@ class RelaxParams:
     target: float = 1.05              # a push aims at this distance, in units of r
     progress: float = 0.5             # a push keeps walkers above this fraction of their speed
     prefer_space: float = 0.5         # auto: a warp wins when cheaper than this times a push
+    yielding: YieldParams = YieldParams()   # auto: who waits where groups cross, first
 
 
 def motion_at(tracks: Tracks, chars: np.ndarray, t: np.ndarray, window: float | np.ndarray
@@ -684,7 +684,8 @@ class RelaxLog:
         ``(E,)`` (SPATIAL, TEMPORAL, NONE: could not be handled, CLEARED: parted by an
         earlier batch of the iteration), ``spatial_cost``, ``temporal_cost``
         ``(E,)`` metres, ``slowed`` ``(E,)`` (character or -1), ``delay`` ``(E,)`` s,
-        ``rectangles`` ``(E, 2, 4, 2)`` (NaN for temporal ones).
+        ``rectangles`` ``(E, 2, 4, 2)`` (NaN for temporal ones).  When the yield
+        stage parted collisions, its entry comes first: those collisions, all YIELD.
     obstacle_runs : int
         Runs of frames pushed out of obstacles, over all iterations.
     obstacle_left : (k,) int64
@@ -749,6 +750,10 @@ def relax(points: np.ndarray, times: np.ndarray, offsets: np.ndarray, radius: fl
     # `events` are the collisions of the tracks as they are while `fresh`: a detection
     # is only repeated after something moved.
     events, fresh = log.found, not obstacles_only
+    if strategy == "auto" and fresh and len(events):
+        tracks, events, record = _yield(tracks, events, radius, params, movable, active)
+        if len(record["events"]):
+            log.handled.append(record)
     for iteration in range(max_iterations):
         if on_iteration is not None:
             on_iteration(iteration, max_iterations)
@@ -776,6 +781,45 @@ def relax(points: np.ndarray, times: np.ndarray, offsets: np.ndarray, radius: fl
         log.obstacle_left = np.flatnonzero(_too_close(tracks, obstacles, None, active))
     log.converged = len(log.obstacle_left) == 0 and (obstacles_only or len(log.left) == 0)
     return tracks.points, tracks.times, log
+
+
+def _yield(tracks: Tracks, found: Collisions, radius: float, params: RelaxParams,
+           movable: np.ndarray | None, active: np.ndarray | None
+           ) -> tuple[Tracks, Collisions, dict]:
+    """The yield stage (:mod:`.collision_warp`): who waits where groups cross.
+
+    Returns
+    -------
+    tracks : Tracks
+        With the warped times.
+    events : Collisions
+        The collisions left.
+    record : dict
+        A :attr:`RelaxLog.handled` entry of the found collisions it parted: the
+        later of each pair waited (``slowed``, its ``delay``), priced like a time
+        warp, against a push of the two colliders alone.
+    """
+    fixed = np.zeros(tracks.n_characters, dtype=bool) if active is None else ~active
+    if movable is not None:
+        # A warp moves frames in time: only characters free to move everywhere wait.
+        owner = np.repeat(np.arange(tracks.n_characters), np.diff(tracks.offsets))
+        fixed[owner[movable < 1.0]] = True
+    conflicts = shift_conflicts(tracks, radius, params.yielding, active)
+    delay = yield_delays(conflicts, fixed, params.yielding)
+    tracks = Tracks.build(tracks.points, yield_times(tracks, delay, conflicts.z0, conflicts.z1,
+                                                     params.yielding), tracks.offsets)
+    events = detect_collisions(tracks, radius, params.step, active)
+    n = tracks.n_characters
+    parted = np.flatnonzero(~np.isin(found.a * n + found.b, events.a * n + events.b))
+    done = found.take(parted)
+    slowed = np.where(delay[done.a] >= delay[done.b], done.a, done.b)
+    _, _, _, _, speed, _ = motion_at(tracks, slowed, done.t_min, params.heading_window)
+    record = {"events": done, "strategy": np.full(len(done), YIELD),
+              "spatial_cost": radius - done.d_min,
+              "temporal_cost": delay[slowed] * np.maximum(speed, params.min_speed),
+              "slowed": slowed, "delay": delay[slowed],
+              "rectangles": np.full((len(done), 2, 4, 2), np.nan)}
+    return tracks, events, record
 
 
 def _too_close(tracks: Tracks, field: ObstacleField, movable: np.ndarray | None,
