@@ -36,9 +36,13 @@ def test_avoid_collisions_script_op(tmp_path, capsys):
     scene_path = tmp_path / "univ.crowd"
     assert main(["import", str(source), "-o", str(scene_path), "-q"]) == 0
     script = tmp_path / "s.json"
-    script.write_text(json.dumps({"ops": [{"op": "avoid_collisions", "radius": 0.3}]}))
+    script.write_text(json.dumps({"ops": [{"op": "avoid_collisions", "radius": 0.3,
+                                           "strategy": "spatial"}]}))
     out, report = tmp_path / "out.crowd", tmp_path / "r.json"
     assert main(["edit", str(scene_path), str(script), "-o", str(out), "--report", str(report)]) == 0
     entry = json.loads(report.read_text())["ops"][0]
     assert entry["result"]["pairs_closer_than_r_after"] == 0
     assert entry["result"]["pairs_closer_than_r_before"] > 0
+    assert entry["result"]["strategy"] == "spatial"
+    # The spatial strategy keeps every frame's time.
+    assert np.array_equal(load_scene(out).times, load_scene(scene_path).times)

@@ -147,6 +147,7 @@ def test_edit_command_end_to_end_with_report(tmp_path, capsys):
      r"op 1 \(release\): .*'c9'"),
     ([{"op": "merge", "cages": ["c1", "c1"]}], r"op 0 \(merge\): cannot merge cage 'c1' with itself"),
     ([{"op": "avoid_collisions", "radius": -1.0}], r"op 0 \(avoid_collisions\): .*radius"),
+    ([{"op": "avoid_collisions", "strategy": "wait"}], r"op 0 \(avoid_collisions\): strategy: 'wait'"),
 ])
 def test_script_errors_name_the_op_and_write_nothing(tmp_path, capsys, ops, message):
     path = tmp_path / "s.json"

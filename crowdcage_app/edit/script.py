@@ -36,7 +36,7 @@ OPS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "convert": (("cage",), ("id",)),
     "sort_tracks": (("key",), ("angle", "cage", "order")),
     "delete": (("cage",), ()),
-    "avoid_collisions": ((), ("radius", "max_iterations", "obstacles_only")),
+    "avoid_collisions": ((), ("radius", "max_iterations", "obstacles_only", "strategy")),
     "undo": ((), ()),
     "redo": ((), ()),
 }
@@ -99,7 +99,8 @@ def _apply(session: EditSession, op: dict[str, Any]) -> Any:
     if name == "avoid_collisions":
         return session.avoid_collisions(radius=op.get("radius"),
                                         max_iterations=op.get("max_iterations"),
-                                        obstacles_only=bool(op.get("obstacles_only", False)))
+                                        obstacles_only=bool(op.get("obstacles_only", False)),
+                                        strategy=op.get("strategy", "auto"))
     return session.undo() if name == "undo" else session.redo()
 
 
