@@ -22,7 +22,9 @@ def test_session_resolves_the_crossing_in_one_undo_step_and_rebuilds_cages():
     cage = session.lasso([[x0 - 1, y0 - 1], [x1 + 1, y0 - 1], [x1 + 1, y1 + 1], [x0 - 1, y1 + 1]])
     with_cage = session.scene.copy()
     assert min_distance(scene, step=0.1) < 0.3
-    report = session.avoid_collisions(radius=0.3, strategy="spatial")
+    session.params.collision_strategy = "spatial"     # as the parameters panel sets it
+    report = session.avoid_collisions(radius=0.3)
+    assert report["strategy"] == "spatial"
     assert report["pairs_closer_than_r_after"] == 0
     edited = session.scene
     assert np.array_equal(edited.times, with_cage.times)  # the spatial strategy keeps timing

@@ -415,6 +415,9 @@ def test_parameters_panel_edits_the_session_parameters(window):
     assert window.session.params.edge_ratio == (0.5, 3.0)
     window.params_panel.boxes["Collision radius (m)"].setValue(0.4)
     assert window.session.params.collision_radius == 0.4
+    strategy = window.params_panel.strategy
+    strategy.setCurrentIndex(strategy.findData("spatial"))
+    assert window.session.params.collision_strategy == "spatial"
 
 
 def test_a_script_through_the_editor_equals_the_headless_session(window, qtbot, tmp_path):

@@ -100,7 +100,7 @@ def _apply(session: EditSession, op: dict[str, Any]) -> Any:
         return session.avoid_collisions(radius=op.get("radius"),
                                         max_iterations=op.get("max_iterations"),
                                         obstacles_only=bool(op.get("obstacles_only", False)),
-                                        strategy=op.get("strategy", "auto"))
+                                        strategy=op.get("strategy"))
     return session.undo() if name == "undo" else session.redo()
 
 

@@ -49,6 +49,7 @@ class EditParams:
     interval_ratio: tuple[float, float] = (0.3, 3.0)  # temporal snapback range
     weights: dict[str, float] = field(default_factory=lambda: {"c": 100.0, "m": 20.0, "b": 20.0})
     collision_radius: float = 0.5         # metres
+    collision_strategy: str = "auto"      # "auto" (walkers may wait), "spatial", "temporal"
 
     def cage_params(self, space: str, margin: float | None = None,
                     max_vertices: int | None = None) -> dict[str, Any]:
@@ -471,7 +472,7 @@ class EditSession:
                         ends_drag=False)
 
     def avoid_collisions(self, radius: float | None = None, max_iterations: int | None = None,
-                         obstacles_only: bool = False, strategy: str = "auto",
+                         obstacles_only: bool = False, strategy: str | None = None,
                          progress: Any = None, cancel: Any = None) -> dict[str, Any]:
         """Resolve collisions between characters and with obstacles (section 6): one step.
 
@@ -484,7 +485,7 @@ class EditSession:
 
     def prepare_avoid_collisions(self, radius: float | None = None,
                                  max_iterations: int | None = None, obstacles_only: bool = False,
-                                 strategy: str = "auto", progress: Any = None,
+                                 strategy: str | None = None, progress: Any = None,
                                  cancel: Any = None) -> Prepared:
         """:meth:`avoid_collisions`, computed and not applied."""
         from ..geometry.cage_build import make_cage
@@ -495,8 +496,8 @@ class EditSession:
         scene = self.scene
         points, times, report = resolve(
             scene, self.params.collision_radius if radius is None else radius,
-            50 if max_iterations is None else max_iterations, obstacles_only, strategy,
-            progress, cancel)
+            50 if max_iterations is None else max_iterations, obstacles_only,
+            self.params.collision_strategy if strategy is None else strategy, progress, cancel)
         stale = set(report["stale_cages"])
         after = []
         for cage in scene.cages:

@@ -46,6 +46,11 @@ _FIELDS = (
 # Fields whose minimum stands for "automatic": shown as this text instead of the number.
 _AUTOMATIC = {"Padding depth (m)": "half of each path"}
 
+STRATEGY = "Collision strategy"
+# (value of EditParams.collision_strategy, text shown)
+_STRATEGIES = (("auto", "auto: walkers may wait"), ("spatial", "spatial: keep timing"),
+               ("temporal", "temporal: time warps"))
+
 
 class ParamsPanel(QtWidgets.QWidget):
     """A form of the editing parameters; ``changed(label)`` after the user edits one."""
@@ -71,6 +76,12 @@ class ParamsPanel(QtWidgets.QWidget):
             box.valueChanged.connect(lambda v, s=setter, name=label: self._set(s, name, v))
             layout.addRow(label, box)
             self.boxes[label] = box
+        self.strategy = QtWidgets.QComboBox()
+        for value, text in _STRATEGIES:
+            self.strategy.addItem(text, value)
+        self.strategy.setToolTip("How Resolve Collisions parts characters")
+        self.strategy.currentIndexChanged.connect(self._set_strategy)
+        layout.addRow(STRATEGY, self.strategy)
         self.set_params(params)
 
     def set_params(self, params: EditParams) -> None:
@@ -81,7 +92,14 @@ class ParamsPanel(QtWidgets.QWidget):
             box.blockSignals(True)
             box.setValue(getter(params))
             box.blockSignals(False)
+        self.strategy.blockSignals(True)
+        self.strategy.setCurrentIndex(self.strategy.findData(params.collision_strategy))
+        self.strategy.blockSignals(False)
 
     def _set(self, setter, label: str, value) -> None:
         setter(self.params, value)
         self.changed.emit(label)
+
+    def _set_strategy(self, index: int) -> None:
+        self.params.collision_strategy = self.strategy.itemData(index)
+        self.changed.emit(STRATEGY)
