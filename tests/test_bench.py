@@ -126,10 +126,11 @@ def test_bench_scene_ties_neighbours_that_walk_side_by_side():
 
 
 def test_collision_figure_on_the_crossing(capsys):
-    assert cli.main(["--json", "--rows", "none", "--collision-radius", "0.3"]) == 0
+    assert cli.main(["--json", "--rows", "none", "--repeat", "3", "--collision-radius", "0.3"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert data["rows"] == []
     figures = data["collisions"]
-    assert figures["radius"] == 0.3 and figures["collision_ms"] > 0
+    assert figures["radius"] == 0.3 and len(figures["collision_runs_ms"]) == 3
+    assert figures["collision_ms"] == sorted(figures["collision_runs_ms"])[1] > 0
     assert figures["pairs_closer_than_r_before"] > 0
     assert [t["row"] for t in data["targets"]] == ["crossing"]

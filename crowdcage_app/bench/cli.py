@@ -31,6 +31,8 @@ from .rows import bench_row
 SAMPLE_SCENES = Path(__file__).resolve().parents[2] / "sample_scenes"
 DEFAULT_ROWS = ("a", "b", "c", "d")
 DEFAULT_REPEAT = 20
+#: Most runs of the collision figure (each takes about a second).
+COLLISION_REPEAT = 5
 PROG = "crowdcage-bench"
 
 
@@ -111,11 +113,13 @@ def _target_line(t: dict) -> str:
             f"(ratio {t['ratio']:.2f}): {verdict}")
 
 
-def _collisions(radius: float) -> dict:
-    """``collision_ms`` on the crossing sample and its target (under 1 s, none left)."""
+def _collisions(radius: float, repeat: int) -> dict:
+    """``collision_ms`` on the crossing sample, the median of up to
+    :data:`COLLISION_REPEAT` runs, and its target (under 1 s, none left)."""
     from ..edit.collision_edit import bench_collisions
 
-    figures = bench_collisions(SAMPLE_SCENES / "crossing.crowd", radius=radius)
+    figures = bench_collisions(SAMPLE_SCENES / "crossing.crowd", radius=radius,
+                               repeat=min(repeat, COLLISION_REPEAT))
     figures["radius"] = radius
     met = figures["collision_ms"] < 1000.0 and figures["pairs_closer_than_r_after"] == 0
     figures["target"] = {"row": "crossing", "target": "collision_ms < 1000 with no pair closer than r",
@@ -178,7 +182,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     checks = targets(results)
     collisions = None
     if args.collision_radius > 0:
-        collisions = _collisions(args.collision_radius)
+        collisions = _collisions(args.collision_radius, repeat)
         checks.append(collisions.pop("target"))
     if args.json:
         print(json.dumps({"repeat": repeat, "rows": results, "collisions": collisions,

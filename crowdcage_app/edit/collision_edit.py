@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import statistics
 import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -182,7 +183,8 @@ def resolve_cage_overlap(scene: Scene, cage_ids: Sequence[str], radius: float,
 
 
 def bench_collisions(scene_path: str | Path = "sample_scenes/crossing.crowd",
-                     radius: float = 0.5, strategy: str = "auto") -> dict[str, Any]:
+                     radius: float = 0.5, strategy: str = "auto", repeat: int = 1
+                     ) -> dict[str, Any]:
     """Time collision avoidance on a scene file (the paper's Figure 8 figure).
 
     Parameters
@@ -194,11 +196,14 @@ def bench_collisions(scene_path: str | Path = "sample_scenes/crossing.crowd",
     strategy : str
         Default ``"auto"``, what an animator gets from :func:`avoid_collisions`
         (``"spatial"`` is the paper's method alone, which its 4 s refer to).
+    repeat : int
+        Runs, each on a fresh copy of the scene; ``collision_ms`` is their median.
 
     Returns
     -------
     dict
-        ``collision_ms`` (wall time of :func:`avoid_collisions`), ``collisions_found``,
+        ``collision_ms`` (median wall time of :func:`avoid_collisions`),
+        ``collision_runs_ms`` (every run's), ``collisions_found``,
         ``collisions_fixed``, ``collisions_left``, ``pairs_closer_than_r_before`` /
         ``_after`` (at the full frame rate), ``iterations``, ``strategy_counts``,
         ``deviation_mean_m``, ``deviation_max_m``, and the scene size.
@@ -209,11 +214,14 @@ def bench_collisions(scene_path: str | Path = "sample_scenes/crossing.crowd",
     if not path.is_absolute() and not path.exists():
         path = Path(__file__).resolve().parents[2] / path
     scene = load_scene(path)
-    start = time.perf_counter()
-    _, _, report = avoid_collisions(scene, radius, strategy=strategy)
-    elapsed = (time.perf_counter() - start) * 1e3
+    runs = []
+    for _ in range(max(1, int(repeat))):
+        start = time.perf_counter()
+        _, _, report = avoid_collisions(scene.copy(), radius, strategy=strategy)
+        runs.append((time.perf_counter() - start) * 1e3)
     return {"scene": str(scene_path), "characters": scene.n_characters, "points": scene.n_points,
-            "radius": float(radius), "strategy": strategy, "collision_ms": elapsed,
+            "radius": float(radius), "strategy": strategy,
+            "collision_ms": statistics.median(runs), "collision_runs_ms": runs,
             "collisions_found": report["collisions"]["found"],
             "collisions_fixed": report["collisions"]["fixed"],
             "collisions_left": report["collisions"]["left"],
