@@ -498,3 +498,25 @@ def test_resolve_collisions_from_the_menu_is_one_undo_step(qtbot, tmp_path, mess
     assert records_equal(win.session.scene, before)
     assert messages["warning"] == []
     win.close()
+
+
+def test_resolve_after_each_release_runs_once_the_drag_is_committed(qtbot, tmp_path, messages):
+    path = SAMPLE_SCENES / "crossing.crowd"
+    win = show_window(qtbot, load_scene(path), path, tmp_path)
+    win.session.params.collision_radius = 0.3
+    win.session.params.collision_strategy = "spatial"
+    menu_action(win, "&Cage", "Resolve Collisions After Each &Release").trigger()
+    assert win.actions["auto_resolve"].isChecked()
+    key(win, Key.Key_L)
+    stroke(win.spatial, rect(-20, -3, -4, 3))
+    settle(win, qtbot)
+    cage_id = win.session.scene.cages[0].id
+    key(win, Key.Key_V)
+    handle_drag(win, qtbot, cage_id, 0, (0, -10))
+    settle(win, qtbot)
+    assert win.session.history.labels() == ["lasso", "drag", "avoid collisions"]
+    assert quality.min_distance(win.session.scene, step=0.1) > 0.29
+    key(win, Key.Key_Z, CTRL)                         # the resolve is its own step
+    assert win.session.history.labels() == ["lasso", "drag"]
+    assert messages["warning"] == []
+    win.close()

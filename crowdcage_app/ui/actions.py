@@ -100,6 +100,9 @@ ACTIONS: tuple[ActionSpec, ...] = (
                "Push colliding characters apart and out of obstacles (section 6), radius "
                "from the parameters panel",
                separator=True),
+    ActionSpec("auto_resolve", "Resolve Collisions After Each &Release", "&Cage", (),
+               "Run Resolve Collisions each time a dragged cage is released (its own "
+               "undo step)", checkable=True),
     ActionSpec("sort_id", "by &Id", "T&racks", (), "Sort the tracks by character id",
                submenu="&Sort Tracks"),
     ActionSpec("sort_x", "by &x", "T&racks", (), "Sort by x at the first frame",

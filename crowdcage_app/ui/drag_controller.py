@@ -31,12 +31,16 @@ class DragController(QtCore.QObject):
         A move result (its request number) is drawn.
     finished(str)
         A gesture on this cage ended (committed, cancelled or failed).
+    released(str)
+        After ``finished``: the gesture on this cage was released, snapped back and
+        committed.
     stats(str)
         A status line of the last solve, update, snapback times and frame counts.
     """
 
     previewed = QtCore.Signal(int)
     finished = QtCore.Signal(str)
+    released = QtCore.Signal(str)
     stats = QtCore.Signal(str)
 
     def __init__(self, editor: Editor, solver: SolverThread,
@@ -191,7 +195,10 @@ class DragController(QtCore.QObject):
             self._report(result)
             return
         self._report(result)
+        cage_id = self.cage_id
         self._end()
+        if result.kind == "snap":
+            self.released.emit(cage_id)
 
     def _failed(self, number: int, message: str) -> None:
         if number == self.gesture:

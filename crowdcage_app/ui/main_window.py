@@ -75,6 +75,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.drags: DragController | None = None
         self.tools: ToolController | None = None
         self.dirty = False
+        self.auto_resolve = False       # Resolve Collisions after each drag's release
         self._build_layout()
         self.motion = MotionActions(self)
         self.actions = Actions(self, self._handlers())
@@ -153,6 +154,7 @@ class MainWindow(QtWidgets.QMainWindow):
             **{f"tool_{t}": tool(t) for t in ("select", "lasso", "append", "crop", "cut", "pin")},
             "merge": edit("merge"), "convert": edit("convert"), "delete": edit("delete"),
             "resolve": edit("resolve_collisions"),
+            "auto_resolve": self._set_auto_resolve,
             "sort_id": edit("sort_tracks", "id"), "sort_x": edit("sort_tracks", "x"),
             "sort_y": edit("sort_tracks", "y"), "sort_axis": self.sort_axis_dialog,
             "sort_timing": edit("sort_tracks", "timing"),
@@ -162,6 +164,13 @@ class MainWindow(QtWidgets.QMainWindow):
             "links": self.spatial.show_links,
             **self.motion.handlers(),
         }
+
+    def _set_auto_resolve(self, on: bool) -> None:
+        self.auto_resolve = on
+
+    def _released(self, cage_id: str) -> None:
+        if self.auto_resolve:
+            self._when_free(self.editor.resolve_collisions)
 
     def _when_free(self, fn) -> None:
         """Edits wait for a running job or drag to end (they would race with it)."""
@@ -200,6 +209,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.editor.message.connect(lambda text: self.statusBar().showMessage(text, 5000))
         self.editor.events.history_changed.connect(self._history_changed)
         self.drags.stats.connect(self.stats_label.setText)
+        self.drags.released.connect(self._released)
         self.params_panel.set_params(self.session.params)
         self.motion.set_session(self.session, self.editor)
         self.editor.set_quality_overlay(self.actions["quality"].isChecked())
