@@ -9,6 +9,7 @@ from crowdcage_app.edit.collision_edit import (Cancelled, CollisionError, Replac
                                                avoid_collisions, bench_collisions,
                                                resolve_cage_overlap)
 from crowdcage_app.edit.history import History
+from crowdcage_app.edit.session import EditSession
 from crowdcage_app.geometry.cage_build import make_cage
 from crowdcage_app.geometry.mvc import mean_value_coordinates
 from crowdcage_app.scene.fileformat import load_scene
@@ -442,3 +443,29 @@ def test_bench_reports_time_and_pairs_left():
     assert result["pairs_closer_than_r_before"] == 422 and result["pairs_closer_than_r_after"] == 0
     assert result["collision_ms"] > 0 and result["characters"] == 100
     assert result["strategy"] == "auto"     # what an animator gets by default
+
+
+@pytest.mark.parametrize("keep", ["original", "merged"])
+def test_the_session_resolves_an_overlap_in_one_step_and_keeps_or_merges_the_cages(keep):
+    east = [straight((-10.4 - i, -1.0 + j), (1.3, 0.0), 16.0) for i in range(3) for j in range(3)]
+    north = [straight((-1.0 + j, -10.4 - i), (0.0, 1.3), 16.0) for i in range(3) for j in range(3)]
+    session = EditSession(make_scene(east + north))
+    scene = session.scene
+    owner = scene.point_character()
+    for name, group in (("east", range(9)), ("north", range(9, 18))):
+        points = np.flatnonzero(np.isin(owner, list(group)))
+        scene.cages.append(make_cage(name, "spatial", scene.points, points, offsets=scene.offsets))
+    before = scene.copy()
+    report = session.resolve_overlap(["east", "north"], radius=0.5, keep=keep)
+    assert close_pairs(scene, scene.points, scene.times, 0.5) == set()
+    ids = [c.id for c in scene.cages]
+    if keep == "merged":
+        assert ids == [report["cages"]["id"]]
+        assert scene.cages[0].point_indices.tolist() == np.flatnonzero(owner < 18).tolist()
+    else:
+        assert ids == ["east", "north"]
+    for cage in scene.cages:      # every cage encloses its points where they are now
+        np.testing.assert_allclose(cage.mvc @ cage.boundary, scene.points[cage.point_indices],
+                                   atol=1e-9)
+    assert session.history.labels() == ["resolve overlap"] and session.undo()
+    assert records_equal(session.scene, before)

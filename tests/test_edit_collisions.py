@@ -48,3 +48,21 @@ def test_avoid_collisions_script_op(tmp_path, capsys):
     assert entry["result"]["strategy"] == "spatial"
     # The spatial strategy keeps every frame's time.
     assert np.array_equal(load_scene(out).times, load_scene(scene_path).times)
+
+
+def test_resolve_overlap_script_op(tmp_path):
+    # The crossing as two cages laid over each other: one around the east-west lanes,
+    # one around what is left of the north-south lanes.
+    script = tmp_path / "s.json"
+    script.write_text(json.dumps({"ops": [
+        {"op": "lasso", "id": "ew", "polygon": [[-20, -3], [20, -3], [20, 3], [-20, 3]]},
+        {"op": "lasso", "id": "ns", "polygon": [[-3, -20], [3, -20], [3, 20], [-3, 20]]},
+        {"op": "resolve_overlap", "cages": ["ew", "ns"], "radius": 0.3, "keep": "merged",
+         "strategy": "spatial"}]}))
+    out, report = tmp_path / "out.crowd", tmp_path / "r.json"
+    assert main(["edit", str(CROSSING), str(script), "-o", str(out), "--report", str(report)]) == 0
+    result = json.loads(report.read_text())["ops"][2]["result"]
+    assert result["cages"]["keep"] == "merged" and result["cages"]["cage_ids"] == ["ew", "ns"]
+    assert [c.id for c in load_scene(out).cages] == [result["cages"]["id"]]
+    assert result["pairs_closer_than_r_before"] > 0 and result["collisions"]["fixed"] > 0
+    assert result["collisions"]["left"] < result["collisions"]["found"]

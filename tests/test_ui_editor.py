@@ -520,3 +520,27 @@ def test_resolve_after_each_release_runs_once_the_drag_is_committed(qtbot, tmp_p
     assert win.session.history.labels() == ["lasso", "drag"]
     assert messages["warning"] == []
     win.close()
+
+
+def test_resolve_overlap_of_two_selected_cages_merges_them_from_the_menu(qtbot, tmp_path, messages):
+    path = SAMPLE_SCENES / "crossing.crowd"
+    win = show_window(qtbot, load_scene(path), path, tmp_path)
+    win.session.params.collision_radius = 0.3
+    win.session.params.collision_strategy = "spatial"
+    for polygon in (rect(-20, -3, 20, 3), rect(-3, -20, 3, 20)):   # cages laid over each other
+        key(win, Key.Key_L)
+        stroke(win.spatial, polygon)
+        settle(win, qtbot)
+    west, south = [c.id for c in win.session.scene.cages]
+    before = win.session.scene.copy()
+    win.editor.select([west, south])
+    menu_action(win, "&Cage", "Resolve Overlap (Merge &Into One Cage)").trigger()
+    settle(win, qtbot)
+    assert messages["warning"] == []
+    cages = win.session.scene.cages
+    assert len(cages) == 1 and win.editor.selected_cages == [cages[0].id]
+    assert win.session.history.labels()[-1] == "resolve overlap"
+    assert quality.min_distance(win.session.scene, step=0.1) > quality.min_distance(before, step=0.1)
+    key(win, Key.Key_Z, CTRL)
+    assert [c.id for c in win.session.scene.cages] == [west, south]
+    win.close()

@@ -37,6 +37,7 @@ OPS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "sort_tracks": (("key",), ("angle", "cage", "order")),
     "delete": (("cage",), ()),
     "avoid_collisions": ((), ("radius", "max_iterations", "obstacles_only", "strategy")),
+    "resolve_overlap": (("cages",), ("radius", "keep", "strategy")),
     "undo": ((), ()),
     "redo": ((), ()),
 }
@@ -101,6 +102,9 @@ def _apply(session: EditSession, op: dict[str, Any]) -> Any:
                                         max_iterations=op.get("max_iterations"),
                                         obstacles_only=bool(op.get("obstacles_only", False)),
                                         strategy=op.get("strategy"))
+    if name == "resolve_overlap":
+        return session.resolve_overlap(op["cages"], radius=op.get("radius"),
+                                       keep=op.get("keep", "original"), strategy=op.get("strategy"))
     return session.undo() if name == "undo" else session.redo()
 
 

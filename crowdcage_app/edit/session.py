@@ -25,7 +25,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..geometry import cage_ops
-from ..geometry.cage_build import CageError, build_cage
+from ..geometry.cage_build import CageError, build_cage, make_cage
 from ..geometry.tracks import track_locations, track_order
 from ..scene.model import Cage, Scene
 from .history import Command, History
@@ -488,7 +488,6 @@ class EditSession:
                                  strategy: str | None = None, progress: Any = None,
                                  cancel: Any = None) -> Prepared:
         """:meth:`avoid_collisions`, computed and not applied."""
-        from ..geometry.cage_build import make_cage
         from .collision_edit import ReplacePaths
         from .collision_edit import avoid_collisions as resolve
 
@@ -499,21 +498,62 @@ class EditSession:
             50 if max_iterations is None else max_iterations, obstacles_only,
             self.params.collision_strategy if strategy is None else strategy, progress, cancel)
         stale = set(report["stale_cages"])
-        after = []
-        for cage in scene.cages:
-            if cage.id not in stale:
-                after.append(cage)
-                continue
-            temporal = cage.space == "temporal"
-            where = track_locations(times, scene.offsets, cage.rows) if temporal else points
-            params = {k: v for k, v in cage.params.items()
-                      if k in ("margin", "max_vertices", "concavity", "scale", "padding_depth")}
-            after.append(make_cage(cage.id, cage.space, where, cage.point_indices,
-                                   offsets=scene.offsets, rows=cage.rows if temporal else None,
-                                   **params))
+        after = [self._rebuilt(c, c.point_indices, points, times) if c.id in stale else c
+                 for c in scene.cages]
         command = ReplacePaths("avoid collisions", (scene.points, scene.times), (points, times),
                                cages=(scene.cages, after))
         return Prepared(command, report, revision)
+
+    def resolve_overlap(self, cage_ids: Sequence[str], radius: float | None = None,
+                        keep: str = "original", strategy: str | None = None,
+                        progress: Any = None, cancel: Any = None) -> dict[str, Any]:
+        """Part the characters of spatial cages laid over each other (a crossing): one step.
+
+        Only their points move.  ``keep="original"`` rebuilds the cages around the moved
+        points, ``"merged"`` replaces them by one new cage around all of them (its id
+        in ``report["cages"]["id"]``).  Returns the report of
+        :func:`crowdcage_app.edit.collision_edit.resolve_cage_overlap`.
+        """
+        return self.commit(self.prepare_resolve_overlap(cage_ids, radius, keep, strategy,
+                                                        progress, cancel))
+
+    def prepare_resolve_overlap(self, cage_ids: Sequence[str], radius: float | None = None,
+                                keep: str = "original", strategy: str | None = None,
+                                progress: Any = None, cancel: Any = None) -> Prepared:
+        """:meth:`resolve_overlap`, computed and not applied."""
+        from .collision_edit import ReplacePaths, resolve_cage_overlap
+
+        revision = self.scene.revision
+        scene = self.scene
+        points, times, report = resolve_cage_overlap(
+            scene, cage_ids, self.params.collision_radius if radius is None else radius,
+            strategy=self.params.collision_strategy if strategy is None else strategy,
+            keep=keep, progress=progress, cancel=cancel)
+        ids = set(cage_ids)
+        if keep == "merged":
+            first = self.cage(next(iter(cage_ids)))
+            index = np.asarray(report["cages"]["point_indices"], dtype=np.int64)
+            new_id = self.new_id()
+            report["cages"]["id"] = new_id
+            after = ([c for c in scene.cages if c.id not in ids]
+                     + [self._rebuilt(first, index, points, times, new_id)])
+        else:
+            after = [self._rebuilt(c, c.point_indices, points, times) if c.id in ids else c
+                     for c in scene.cages]
+        command = ReplacePaths("resolve overlap", (scene.points, scene.times), (points, times),
+                               cages=(scene.cages, after))
+        return Prepared(command, report, revision)
+
+    def _rebuilt(self, cage: Cage, point_indices: np.ndarray, points: np.ndarray,
+                 times: np.ndarray, cage_id: str | None = None) -> Cage:
+        """``cage`` made anew (same space and parameters) around moved points or times."""
+        temporal = cage.space == "temporal"
+        where = track_locations(times, self.scene.offsets, cage.rows) if temporal else points
+        params = {k: v for k, v in cage.params.items()
+                  if k in ("margin", "max_vertices", "concavity", "scale", "padding_depth")}
+        return make_cage(cage.id if cage_id is None else cage_id, cage.space, where,
+                         point_indices, offsets=self.scene.offsets,
+                         rows=cage.rows if temporal else None, **params)
 
     # -- history ------------------------------------------------------------------------
     def undo(self) -> bool:

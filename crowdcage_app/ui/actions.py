@@ -100,6 +100,12 @@ ACTIONS: tuple[ActionSpec, ...] = (
                "Push colliding characters apart and out of obstacles (section 6), radius "
                "from the parameters panel",
                separator=True),
+    ActionSpec("overlap_keep", "Resolve &Overlap (Keep Cages)", "&Cage", (),
+               "Part the characters of the selected cages laid over each other; rebuild "
+               "the cages around them"),
+    ActionSpec("overlap_merge", "Resolve Overlap (Merge &Into One Cage)", "&Cage", (),
+               "Part the characters of the selected cages laid over each other; one new "
+               "cage around all of them"),
     ActionSpec("auto_resolve", "Resolve Collisions After Each &Release", "&Cage", (),
                "Run Resolve Collisions each time a dragged cage is released (its own "
                "undo step)", checkable=True),

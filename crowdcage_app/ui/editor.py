@@ -278,6 +278,20 @@ class Editor(QtCore.QObject):
                             f"collisions: {report['pairs_closer_than_r_before']} close pairs "
                             f"before, {report['pairs_closer_than_r_after']} after"))
 
+    def resolve_overlap(self, cages: list[str] | None = None, keep: str = "original",
+                        **options: Any) -> bool:
+        """Part the characters of the selected cages laid over each other, as a job."""
+        chosen = cages or self.selected_cages
+        if len(chosen) < 2:
+            self.error.emit("Resolve Overlap",
+                            "resolve overlap: select two or more cages (Shift+click the others)")
+            return False
+        return self.run("resolve overlap",
+                        lambda: self.session.prepare_resolve_overlap(
+                            chosen, keep=keep, cancel=lambda: self.jobs.cancelled, **options),
+                        lambda report: self.select([report["cages"]["id"]]
+                                                   if keep == "merged" else chosen))
+
     def undo(self) -> bool:
         return bool(self.now("undo", self.session.undo))
 

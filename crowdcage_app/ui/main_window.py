@@ -154,6 +154,8 @@ class MainWindow(QtWidgets.QMainWindow):
             **{f"tool_{t}": tool(t) for t in ("select", "lasso", "append", "crop", "cut", "pin")},
             "merge": edit("merge"), "convert": edit("convert"), "delete": edit("delete"),
             "resolve": edit("resolve_collisions"),
+            "overlap_keep": edit("resolve_overlap", None, "original"),
+            "overlap_merge": edit("resolve_overlap", None, "merged"),
             "auto_resolve": self._set_auto_resolve,
             "sort_id": edit("sort_tracks", "id"), "sort_x": edit("sort_tracks", "x"),
             "sort_y": edit("sort_tracks", "y"), "sort_axis": self.sort_axis_dialog,

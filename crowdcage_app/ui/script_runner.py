@@ -20,6 +20,8 @@ _EDITOR_OPS: dict[str, tuple[str, dict[str, str]]] = {
     "crop": ("crop", {"polygon": "polygon", "cage": "cage_id"}),
     "cut": ("cut", {"line": "line", "cage": "cage_id", "ids": "ids"}),
     "merge": ("merge", {"cages": "cages", "id": "cage_id"}),
+    "resolve_overlap": ("resolve_overlap", {"cages": "cages", "radius": "radius", "keep": "keep",
+                                            "strategy": "strategy"}),
     "convert": ("convert", {"cage": "cage_id", "id": "new_id"}),
     "delete": ("delete", {"cage": "cages"}),
     "undo": ("undo", {}),
