@@ -494,8 +494,14 @@ def test_resolve_collisions_from_the_menu_is_one_undo_step(qtbot, tmp_path, mess
     settle(win, qtbot)
     assert quality.min_distance(win.session.scene, step=0.1) > 0.29
     assert win.windowTitle().endswith("*") or "*" in win.windowTitle()
+    # Walkers that waited end later: playback reaches their last frames.
+    end = float(win.session.scene.times.max())
+    assert end > before.times.max() + 1.0
+    win.set_time(end + 100.0)
+    assert win.current_time == end
     key(win, Key.Key_Z, CTRL)
     assert records_equal(win.session.scene, before)
+    assert win.t1 == before.times.max()
     assert messages["warning"] == []
     win.close()
 

@@ -199,8 +199,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.session = EditSession(scene)
         self.path = path
         # The time range first: the views may report a time while they take the scene.
-        self.t0 = float(scene.times.min()) if scene.n_points else 0.0
-        self.t1 = float(scene.times.max()) if scene.n_points else 0.0
+        self._update_time_range()
         self.current_time = self.t0
         self.editor = Editor(self.session, self.spatial, self.track, self.jobs, self)
         self.drags = DragController(self.editor, self.solver, self)
@@ -237,6 +236,14 @@ class MainWindow(QtWidgets.QMainWindow):
         self._update_undo_actions()
         self.dirty = True
         self._update_title()
+        self._update_time_range()     # a time warp may end a walker later than before
+        self.set_time(self.current_time)
+
+    def _update_time_range(self) -> None:
+        """``t0, t1``: the scene's first and last frame times, the range of playback."""
+        scene = self.session.scene
+        self.t0 = float(scene.times.min()) if scene.n_points else 0.0
+        self.t1 = float(scene.times.max()) if scene.n_points else 0.0
 
     def _update_undo_actions(self) -> None:
         history = self.session.history
