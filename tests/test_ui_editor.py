@@ -114,12 +114,17 @@ def window(qtbot, tmp_path, messages):
     win.close()
 
 
-def lasso_block(window, qtbot, x0=10.0, x1=30.0):
-    """Lasso (L) the march between x0 and x1 in the spatial view; returns the cage id."""
+def lasso(window, qtbot, polygon):
+    """Lasso (L) ``polygon`` in the spatial view; returns the new cage's id."""
     key(window, Key.Key_L)
-    stroke(window.spatial, rect(x0, -4.5, x1, 4.5))
+    stroke(window.spatial, polygon)
     settle(window, qtbot)
     return window.editor.selected_cages[0]
+
+
+def lasso_block(window, qtbot, x0=10.0, x1=30.0):
+    """Lasso the march between x0 and x1; returns the cage id."""
+    return lasso(window, qtbot, rect(x0, -4.5, x1, 4.5))
 
 
 def temporal_lasso(window, qtbot):
@@ -482,12 +487,19 @@ def test_dragging_a_temporal_handle_moves_times_forward_only(window, qtbot):
     assert quality.time_monotonic(scene)
 
 
-def test_resolve_collisions_from_the_menu_is_one_undo_step(qtbot, tmp_path, messages):
-    scene = load_scene(SAMPLE_SCENES / "crossing.crowd")
-    win = MainWindow(scene, SAMPLE_SCENES / "crossing.crowd", state=tmp_path)
-    qtbot.addWidget(win)
-    win.show()
+@pytest.fixture
+def crossing(qtbot, tmp_path, messages):
+    """An editor window on the crossing sample, collision radius 0.3 m."""
+    path = SAMPLE_SCENES / "crossing.crowd"
+    win = show_window(qtbot, load_scene(path), path, tmp_path)
     win.session.params.collision_radius = 0.3
+    yield win
+    assert messages["warning"] == []
+    win.close()
+
+
+def test_resolve_collisions_from_the_menu_is_one_undo_step(crossing, qtbot):
+    win = crossing
     before = win.session.scene.copy()
     assert quality.min_distance(before, step=0.1) < 0.3
     win.actions["resolve"].trigger()
@@ -502,21 +514,14 @@ def test_resolve_collisions_from_the_menu_is_one_undo_step(qtbot, tmp_path, mess
     key(win, Key.Key_Z, CTRL)
     assert records_equal(win.session.scene, before)
     assert win.t1 == before.times.max()
-    assert messages["warning"] == []
-    win.close()
 
 
-def test_resolve_after_each_release_runs_once_the_drag_is_committed(qtbot, tmp_path, messages):
-    path = SAMPLE_SCENES / "crossing.crowd"
-    win = show_window(qtbot, load_scene(path), path, tmp_path)
-    win.session.params.collision_radius = 0.3
+def test_resolve_after_each_release_runs_once_the_drag_is_committed(crossing, qtbot):
+    win = crossing
     win.session.params.collision_strategy = "spatial"
     menu_action(win, "&Cage", "Resolve Collisions After Each &Release").trigger()
     assert win.actions["auto_resolve"].isChecked()
-    key(win, Key.Key_L)
-    stroke(win.spatial, rect(-20, -3, -4, 3))
-    settle(win, qtbot)
-    cage_id = win.session.scene.cages[0].id
+    cage_id = lasso(win, qtbot, rect(-20, -3, -4, 3))
     key(win, Key.Key_V)
     handle_drag(win, qtbot, cage_id, 0, (0, -10))
     settle(win, qtbot)
@@ -524,29 +529,21 @@ def test_resolve_after_each_release_runs_once_the_drag_is_committed(qtbot, tmp_p
     assert quality.min_distance(win.session.scene, step=0.1) > 0.29
     key(win, Key.Key_Z, CTRL)                         # the resolve is its own step
     assert win.session.history.labels() == ["lasso", "drag"]
-    assert messages["warning"] == []
-    win.close()
 
 
-def test_resolve_overlap_of_two_selected_cages_merges_them_from_the_menu(qtbot, tmp_path, messages):
-    path = SAMPLE_SCENES / "crossing.crowd"
-    win = show_window(qtbot, load_scene(path), path, tmp_path)
-    win.session.params.collision_radius = 0.3
+def test_resolve_overlap_of_two_selected_cages_merges_them_from_the_menu(crossing, qtbot):
+    win = crossing
     win.session.params.collision_strategy = "spatial"
-    for polygon in (rect(-20, -3, 20, 3), rect(-3, -20, 3, 20)):   # cages laid over each other
-        key(win, Key.Key_L)
-        stroke(win.spatial, polygon)
-        settle(win, qtbot)
-    west, south = [c.id for c in win.session.scene.cages]
+    # Cages laid over each other: the east-west lanes, then what is left of the others.
+    west = lasso(win, qtbot, rect(-20, -3, 20, 3))
+    south = lasso(win, qtbot, rect(-3, -20, 3, 20))
     before = win.session.scene.copy()
     win.editor.select([west, south])
     menu_action(win, "&Cage", "Resolve Overlap (Merge &Into One Cage)").trigger()
     settle(win, qtbot)
-    assert messages["warning"] == []
     cages = win.session.scene.cages
     assert len(cages) == 1 and win.editor.selected_cages == [cages[0].id]
     assert win.session.history.labels()[-1] == "resolve overlap"
     assert quality.min_distance(win.session.scene, step=0.1) > quality.min_distance(before, step=0.1)
     key(win, Key.Key_Z, CTRL)
     assert [c.id for c in win.session.scene.cages] == [west, south]
-    win.close()

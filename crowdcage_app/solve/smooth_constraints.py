@@ -63,20 +63,16 @@ class SmoothConstraints:
                              f"{np.shape(consts)} and {np.shape(origin)}")
         self.n, self.q, self.block = n, q, int(block)
         self.origin = np.asarray(origin, dtype=np.float64).copy()
-        self.at_origin = rows @ self.origin + consts
-        self.sums = rows.sum(axis=1)
-        # Padding the last block with copies of the last constraint changes no bound.
-        nb = -(-q // self.block)
-        pad = nb * self.block - q
-        centred = rows - (self.sums / n)[:, None]
-        self._centred = np.concatenate([centred, np.repeat(centred[-1:], pad, axis=0)]
-                                       ).reshape(nb, self.block, n)
-        self._c = c = np.concatenate([self.at_origin, np.repeat(self.at_origin[-1:], pad)]
-                                     ).reshape(nb, self.block)
-        self._g = g = np.concatenate([self.sums, np.repeat(self.sums[-1:], pad)]
-                                     ).reshape(nb, self.block)
+        sums = rows.sum(axis=1)
+        # Per block, (blocks, b, ...); the flat views are the constraints themselves.
+        self._c = c = _blocks(rows @ self.origin + consts, self.block)
+        self._g = g = _blocks(sums, self.block)
+        self._centred = _blocks(rows - (sums / n)[:, None], self.block)
+        self.at_origin = c.reshape(-1)[:q]
+        self.sums = g.reshape(-1)[:q]
         tau = np.arange(self.block) - (self.block - 1) / 2
         self._tau_max = float(tau[-1])
+        nb = len(c)
         mean = self._centred.mean(axis=1)
         slope = np.einsum("k,bkn->bn", tau, self._centred) / float(tau @ tau)
         line = mean[:, None, :] + tau[None, :, None] * slope[:, None, :]
@@ -173,3 +169,11 @@ class SmoothConstraints:
             keep = index < self.q
             return index[keep], values[keep]
         return index, values
+
+
+def _blocks(values: np.ndarray, block: int) -> np.ndarray:
+    """``values (q, ...)`` as ``(ceil(q / block), block, ...)``, the last block padded with
+    copies of the last value (which changes no bound)."""
+    pad = -len(values) % block
+    padded = np.concatenate([values, np.repeat(values[-1:], pad, axis=0)])
+    return padded.reshape(-1, block, *values.shape[1:])
