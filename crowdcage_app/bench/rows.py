@@ -13,8 +13,10 @@ milliseconds, each the median over ``repeat`` runs in this process:
     One drag frame of warm-started ARAP iterations (``SpatialGesture.solve``), for
     ``repeat`` mouse moves along the last half of the drag.
 ``update_ms``
-    The update product of every enclosed point with the padding offsets,
-    ``SpatialGesture.values`` (what a commit writes).
+    The update of every enclosed point with the padding blend,
+    ``SpatialGesture.values`` (what a commit writes): float32 weights, transposed, on
+    the boundary's displacement, over blocks of points on both cores
+    (:mod:`crowdcage_app.solve.enclosed_update`).
 ``frame_ms``
     Solve and update of one frame, timed together.
 ``snapback_ms``
@@ -37,16 +39,17 @@ milliseconds, each the median over ``repeat`` runs in this process:
 ``floor_ms``
     A bare numpy product of a random matrix the size of the row's MVC matrix
     (points x m, row-major float64) with an (m, 2) array, the floor the targets
-    refer to; ``SpatialGesture.values`` runs this layout.
+    refer to, with BLAS on every core (numpy's default; CrowdCage itself runs BLAS
+    on one thread, :mod:`crowdcage_app.threads`).
 ``floor_t_ms``, ``floor_t32_ms``
-    The floor with the matrix stored transposed, ``(2, m) @ (m, points)`` (the layout
-    of a fast full update), in float64 and in float32: the memory bandwidth bound of a
+    The floor with the matrix stored transposed, ``(2, m) @ (m, points)``, in float64
+    and in float32 (the layout ``update_ms`` streams): the memory bandwidth bound of a
     full update in either precision.
 ``save_ms``, ``load_ms``
     The scene file (without cages) written and read.
 
-Frames, updates and floors are timed in one loop, one of each per round, so that
-they see the same (shared, noisy) machine.  ``setup_ms`` (the cage build with its
+Frames and updates are timed in one loop, one of each per round, so that they see
+the same (shared, noisy) machine; the floors in a loop of their own after them.  ``setup_ms`` (the cage build with its
 MVC) and ``begin_ms`` (the gesture set-up) are measured once and are not targets.
 
 The scene is :func:`crowdcage_app.scene.samples.table2` plus interactions, since the
@@ -73,6 +76,7 @@ from ..scene.paths import interaction_coordinates
 from ..scene.samples import TABLE2, table2
 from ..solve.laplacian import LaplacianEditor
 from ..solve.snapback import edge_ratios, polygon_edges
+from ..threads import all_blas_threads
 
 #: Most runs of the Laplacian baseline per row (each takes up to seconds).
 LAPLACIAN_REPEAT = 5
@@ -185,9 +189,8 @@ class _Floors:
 def _spatial(scene: Scene, m: int, repeat: int) -> tuple[dict, list, list, np.ndarray]:
     """Cage, drag frames, update products, floors and snapback; also the drag used.
 
-    The frames, the update products and the floors are measured in one loop, one of
-    each per round, so that all see the same machine (others' jobs and OpenBLAS
-    threads waiting for a core move every figure of a round alike).
+    The frames and the update products are measured in one loop, one of each per
+    round, so that both see the same machine; the floors (BLAS on every core) after.
     """
     session = EditSession(scene)
     setup_ms, cage_id = _once_ms(lambda: session.lasso(_box(scene), max_vertices=m))
@@ -195,7 +198,7 @@ def _spatial(scene: Scene, m: int, repeat: int) -> tuple[dict, list, list, np.nd
     boundary = cage.boundary.copy()
     handles, pins = stretch_handles(scene, boundary)
     begin_ms, gesture = _once_ms(lambda: session.begin_drag(cage_id, handles, pins))
-    floors = _Floors(*gesture.enclosed.rows.shape)
+    floors = _Floors(*gesture.enclosed.shape)
     start = gesture.dragged_start
     goal = np.array([h["to"] for h in handles])
     for k in range(1, WARMUP_FRAMES + 1):   # the first half of the drag
@@ -211,12 +214,19 @@ def _spatial(scene: Scene, m: int, repeat: int) -> tuple[dict, list, list, np.nd
         t2 = time.perf_counter()
         times["solve"].append((t1 - t0) * 1e3)
         times["frame"].append((t2 - t0) * 1e3)
-        for name, fn in (("update", lambda: gesture.values(solved)),
-                         ("floor", floors.floor), ("floor_t", floors.floor_t),
-                         ("floor_t32", floors.floor_t32)):
-            t0 = time.perf_counter()
-            fn()
-            times[name].append((time.perf_counter() - t0) * 1e3)
+        t0 = time.perf_counter()
+        gesture.values(solved)
+        times["update"].append((time.perf_counter() - t0) * 1e3)
+    # After a multi-threaded product OpenBLAS's threads spin for a while, taking the
+    # core the update's second thread needs (update 45 against 30 ms at row e when
+    # the floors ran in the same rounds): the floors get a loop of their own.
+    with all_blas_threads():
+        for _ in range(repeat):
+            for name, fn in (("floor", floors.floor), ("floor_t", floors.floor_t),
+                             ("floor_t32", floors.floor_t32)):
+                t0 = time.perf_counter()
+                fn()
+                times[name].append((time.perf_counter() - t0) * 1e3)
     dragged = gesture.solution.copy()
     del floors
     ratios = edge_ratios(dragged, boundary, polygon_edges(m))

@@ -7,7 +7,8 @@ that is factorised once per gesture.  Enclosed points are affine in the boundary
     p_new = p_now + gamma * mvc @ (boundary_new - boundary_now),
 
 which is eq. (4) with the padding blend of section 4.2 applied to the edit so far; the
-whole update is one ``(k, m) @ (m, 2)`` product.
+whole update is one ``(k, m) @ (m, 2)`` product
+(:class:`~crowdcage_app.solve.enclosed_update.EnclosedUpdate`).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from ..geometry.mvc import mean_value_coordinates
 from ..scene.model import Cage, Scene, SceneError
 from ..solve.arap import CageSolver, SolveError, reduced_basis
 from ..solve.cage_terms import AffinePoints, interaction_terms, relative_constraint_pins
+from ..solve.enclosed_update import EnclosedUpdate
 from ..solve.snapback import SnapbackError, polygon_edges, snapback
 
 
@@ -104,9 +106,8 @@ class SpatialGesture:
         interior = cage.vertices[m:]
         self.basis = reduced_basis(mean_value_coordinates(interior, cage.boundary)
                                    if len(interior) else np.zeros((0, m)))
-        rows = cage.padding[:, None] * cage.mvc
         self.values_now = scene.points[cage.point_indices]
-        self.enclosed = AffinePoints(rows, self.values_now - rows @ self.now)
+        self.enclosed = EnclosedUpdate(cage.mvc, cage.padding, self.values_now, self.now)
         inter = scene.spatial
         motion, distance = interaction_terms(scene.points, scene.offsets, cage.point_indices,
                                              self.enclosed, inter.a, inter.i, inter.b, inter.j,
@@ -115,9 +116,9 @@ class SpatialGesture:
             cage.point_indices, scene.offsets, inter.a, inter.i, inter.b, inter.j))
         handles = [self._handle_map(h) for h in dragged + pinned]
         self.n_dragged = len(dragged)
-        self.handles = AffinePoints(
-            np.vstack([h.rows for h in handles] + [self.enclosed.rows[relative]]),
-            np.vstack([h.offsets for h in handles] + [self.enclosed.offsets[relative]]))
+        pairs = self.enclosed.take(relative)
+        self.handles = AffinePoints(np.vstack([h.rows for h in handles] + [pairs.rows]),
+                                    np.vstack([h.offsets for h in handles] + [pairs.offsets]))
         self.fixed_targets = np.vstack(
             [h(self.now) for h in handles[self.n_dragged:]] + [self.values_now[relative]])
         self.dragged_start = np.array([h(self.now)[0] for h in handles[:self.n_dragged]]
@@ -165,14 +166,10 @@ class SpatialGesture:
         return self.solution
 
     def values(self, boundary: np.ndarray) -> np.ndarray:
-        """Enclosed points ``(k, 2)`` for a boundary ``(m, 2)``: the update product.
-
-        Row-major: a transposed copy of the rows would run this product in half the
-        time (3.8 against 7.8 ms for Table 2 row d) but costs more to make at every
-        press than the one full update of a gesture, its commit, saves (the editor
-        previews only the points it draws).
-        """
-        return self.enclosed(np.asarray(boundary, dtype=np.float64))
+        """Enclosed points ``(k, 2)`` for a boundary ``(m, 2)``: the update product
+        (float32 weights on the boundary's displacement, see
+        :mod:`crowdcage_app.solve.enclosed_update`)."""
+        return self.enclosed(boundary)
 
     def mesh(self, boundary: np.ndarray) -> np.ndarray:
         """All mesh vertices ``(n, 2)`` for a boundary ``(m, 2)``."""

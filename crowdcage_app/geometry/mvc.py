@@ -28,10 +28,11 @@ on the boundary get the limit values.
 
 from __future__ import annotations
 
-import os
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
+
+from ..threads import usable_cpus
 
 # In units of the polygon's size (coordinates are centred and scaled first):
 ON_BOUNDARY = 1e-12   # closer to the boundary than this: the boundary limit
@@ -81,7 +82,7 @@ def mean_value_coordinates(points: np.ndarray, polygon: np.ndarray, chunk: int =
     p = (points - center) / scale
     out = np.empty((k, m), dtype=np.float64)
     blocks = [slice(s, min(s + chunk, k)) for s in range(0, k, chunk)]
-    n_workers = max(1, min(workers or _cpus(), len(blocks)))
+    n_workers = max(1, min(workers or usable_cpus(), len(blocks)))
     fast = _FastMVC(v, chunk)
 
     def work(first: int) -> None:
@@ -213,9 +214,3 @@ def _xy(a: np.ndarray, name: str) -> np.ndarray:
         raise ValueError(f"{name}: contains NaN or infinity")
     return a
 
-
-def _cpus() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1

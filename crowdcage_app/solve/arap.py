@@ -60,7 +60,6 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .cage_terms import AffinePoints, DistancePairs, LinearTerm
-from .threads import one_blas_thread
 
 WC, WM, WB = 100.0, 20.0, 20.0   # weights of eq. (5) as in the paper
 # A pivot of the factorisation below this fraction of the largest diagonal entry means
@@ -210,7 +209,6 @@ class CageSolver:
         Factorisations so far (two per :meth:`set_handles` with ``E_B``, else one).
     """
 
-    @one_blas_thread()
     def __init__(self, vertices: np.ndarray, triangles: np.ndarray,
                  basis: np.ndarray | sp.spmatrix, handles: AffinePoints, *,
                  handle_weights: np.ndarray | None = None, motion: LinearTerm | None = None,
@@ -350,7 +348,6 @@ class CageSolver:
         return (self._handles.rows.T @ (weights2[:, None] * goal)).reshape(-1)
 
     # -- solve ----------------------------------------------------------------------
-    @one_blas_thread()
     def solve(self, targets: np.ndarray, iterations: int = 5, initial: np.ndarray | None = None,
               tol: float = 1e-5) -> SolveResult:
         """Deform the cage so that the handles reach ``targets``.

@@ -148,8 +148,9 @@ def path_points(points: np.ndarray, path_offsets: np.ndarray, point_indices: np.
         CSR offsets of the characters' paths.
     point_indices : (k,) int64
         Points inside the cage (rows of ``points``), ascending.
-    enclosed : AffinePoints, k points
-        Their maps, from :func:`enclosed_points`.
+    enclosed : AffinePoints or EnclosedUpdate, k points
+        Their maps, from :func:`enclosed_points` or a gesture's update (only ``take``
+        is used).
     character, frame : (K,) int64
         The points asked for.
 
@@ -174,7 +175,7 @@ def path_points(points: np.ndarray, path_offsets: np.ndarray, point_indices: np.
 def _lookup(points: np.ndarray, point_indices: np.ndarray, enclosed: AffinePoints,
             g: np.ndarray) -> AffinePoints:
     """Maps of global points ``g (K,)``: the enclosed map inside, fixed outside."""
-    u = enclosed.rows.shape[1]
+    u = enclosed.take(np.zeros(0, dtype=np.int64)).rows.shape[1]
     if len(point_indices) == 0:
         return fixed_points(points[g], u)
     pos = np.minimum(np.searchsorted(point_indices, g), len(point_indices) - 1)
@@ -256,7 +257,7 @@ def interaction_terms(points: np.ndarray, path_offsets: np.ndarray, point_indice
     path_offsets : (N + 1,) int64
     point_indices : (k,) int64
         Points inside the cage, ascending.
-    enclosed : AffinePoints, k points
+    enclosed : AffinePoints or EnclosedUpdate, k points
     a, i, b, j : (K,) int64
         Character and frame indices as in :class:`crowdcage_app.scene.model.SpatialInteractions`.
     c, d : (K, 2) float64

@@ -58,7 +58,6 @@ import numpy as np
 import scipy.linalg
 from scipy.linalg.lapack import dpotrs as _potrs
 
-from .threads import one_blas_thread
 
 # Returned edge ratios are inside [tau_min, tau_max] up to this relative slack.
 RATIO_TOL = 1e-6
@@ -146,7 +145,6 @@ def energy(H: np.ndarray, g: np.ndarray, c: float, boundary: np.ndarray) -> floa
     return float(x @ H @ x + g @ x + c)
 
 
-@one_blas_thread()
 def snapback(H: np.ndarray, g: np.ndarray, rest: np.ndarray, start: np.ndarray,
              c: float = 0.0, edges: np.ndarray | None = None,
              tau: tuple[float, float] = (0.5, 2.0), *, max_iter: int = 5000,

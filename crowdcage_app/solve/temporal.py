@@ -77,7 +77,6 @@ import scipy.sparse as sp
 
 from .smooth_constraints import SmoothConstraints
 from .snapback import SnapbackError
-from .threads import one_blas_thread
 
 _SOLVED = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
 
@@ -431,7 +430,6 @@ class TemporalProblem:
         return self._drag.solve(self._targets(targets))
 
     # -- snapback (eq. 11) ----------------------------------------------------------
-    @one_blas_thread()
     def snapback(self, targets: np.ndarray, start: np.ndarray | None = None
                  ) -> tuple[np.ndarray, TemporalResult]:
         """Boundary times within the interval range with time increasing on every track.

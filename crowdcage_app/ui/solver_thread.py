@@ -38,7 +38,6 @@ from PySide6 import QtCore
 from ..edit.session import EditSession
 from ..edit.spatial_edit import EditError
 from ..scene.model import SceneError
-from ..solve.threads import one_blas_thread
 
 
 @dataclass(frozen=True)
@@ -260,10 +259,7 @@ class SolverThread(QtCore.QThread):
             return np.zeros((0, 2))
         if self._watched is None or self._watched[0] is not rows:
             self._watched = (rows, self._gesture.enclosed.take(rows))
-        # A second BLAS thread would wait for the core the UI paints on (24 against
-        # 1.3 ms for 30,600 rows of the Table 2 (d) cage on a busy 2-core machine).
-        with one_blas_thread():
-            return self._watched[1](self._boundary)
+        return self._watched[1](self._boundary)
 
     def _end(self, number: int, kind: str) -> None:
         gesture, session = self._gesture, self._session
