@@ -34,7 +34,8 @@ def test_update_matches_float64_within_its_bound_on_real_data(zara_gesture, monk
     gesture = zara_gesture
     rng = np.random.default_rng(1)
     k, m = gesture.enclosed.shape
-    monkeypatch.setattr(enclosed_update, "BLOCK", 512)
+    monkeypatch.setattr(enclosed_update, "BLOCK", 256)
+    monkeypatch.setattr(enclosed_update, "BLOCKS_PER_THREAD", 2)
     assert k > 4 * enclosed_update.BLOCK      # several blocks on both threads
     assert gesture.enclosed.relative_error < 1e-5
     for scale in (0.01, 1.0, 30.0):
@@ -66,8 +67,9 @@ def test_take_is_the_exact_float64_map(zara_gesture):
                                rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize("k", [0, 1, 5, enclosed_update.BLOCK, 3 * enclosed_update.BLOCK + 7])
-def test_every_block_size_and_split(k):
+@pytest.mark.parametrize("k", [0, 1, 5, 64, 3 * 64 + 7, 40 * 64 + 1])
+def test_every_block_size_and_split(k, monkeypatch):
+    monkeypatch.setattr(enclosed_update, "BLOCK", 64)
     rng = np.random.default_rng(k)
     m = 7
     mvc = rng.random((k, m))

@@ -31,6 +31,9 @@ from .cage_terms import AffinePoints
 #: Points per block of the threaded update: a block's float32 product (2 x BLOCK) and
 #: its float64 positions stay in a core's cache (8192 was the fastest of 8k-128k here).
 BLOCK = 8192
+#: Fewest blocks per thread: below, handing work to a second thread costs more than it
+#: saves (Table 2 row a, 14,040 points: 0.21 ms on two threads, 0.09 on one).
+BLOCKS_PER_THREAD = 8
 
 
 class EnclosedUpdate:
@@ -112,7 +115,7 @@ class EnclosedUpdate:
         """
         k = self.shape[0]
         starts = list(range(0, k, BLOCK))
-        parts = max(1, min(usable_cpus(), len(starts)))
+        parts = max(1, min(usable_cpus(), len(starts) // BLOCKS_PER_THREAD))
 
         def run(first: int, last: int) -> None:
             buffer = np.empty((2, BLOCK), dtype=np.float32)
