@@ -6,6 +6,7 @@ undo history and in what the views draw.
 """
 
 import json
+import re
 import threading
 
 import numpy as np
@@ -506,14 +507,20 @@ def test_resolve_collisions_from_the_menu_is_one_undo_step(crossing, qtbot):
     settle(win, qtbot)
     assert quality.min_distance(win.session.scene, step=0.1) > 0.29
     assert win.windowTitle().endswith("*") or "*" in win.windowTitle()
-    # Walkers that waited end later: playback reaches their last frames.
+    # Walkers that waited end later: playback reaches their last frames, the time-track
+    # view (framing every track before) frames them still, the status bar says what changed.
     end = float(win.session.scene.times.max())
     assert end > before.times.max() + 1.0
     win.set_time(end + 100.0)
     assert win.current_time == end
+    shown = win.track.viewbox.viewRange()[0]
+    assert shown[0] <= before.times.min() and shown[1] >= end
+    assert re.fullmatch(r"resolve collisions: \d+ close pairs -> 0 \(r = 0\.30 m\); .*"
+                        r"\d+ walkers wait, up to [\d.]+ s", win.statusBar().currentMessage())
     key(win, Key.Key_Z, CTRL)
     assert records_equal(win.session.scene, before)
     assert win.t1 == before.times.max()
+    assert win.track.viewbox.viewRange()[0][1] < end
 
 
 def test_resolve_after_each_release_runs_once_the_drag_is_committed(crossing, qtbot):

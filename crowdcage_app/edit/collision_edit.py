@@ -182,6 +182,25 @@ def resolve_cage_overlap(scene: Scene, cage_ids: Sequence[str], radius: float,
     return points, times, report
 
 
+def summary(report: dict[str, Any]) -> str:
+    """One line for the status bar from a report of :func:`avoid_collisions`.
+
+    >>> summary({"radius": 0.5, "pairs_closer_than_r_before": 559,
+    ...          "pairs_closer_than_r_after": 0, "deviation": {"max_m": 3.23},
+    ...          "time_shift": {"max_s": 11.5, "warped_characters": 85}})
+    '559 close pairs -> 0 (r = 0.50 m); paths moved up to 3.2 m; 85 walkers wait, up to 11.5 s'
+    """
+    before, after = report["pairs_closer_than_r_before"], report["pairs_closer_than_r_after"]
+    parts = [f"{before} close pairs -> {after} (r = {report['radius']:.2f} m)"]
+    if report["deviation"]["max_m"] > 0:
+        parts.append(f"paths moved up to {report['deviation']['max_m']:.1f} m")
+    warped = report["time_shift"]["warped_characters"]
+    if warped:
+        who = "1 walker waits" if warped == 1 else f"{warped} walkers wait"
+        parts.append(f"{who}, up to {report['time_shift']['max_s']:.1f} s")
+    return "; ".join(parts)
+
+
 def bench_collisions(scene_path: str | Path = "sample_scenes/crossing.crowd",
                      radius: float = 0.5, strategy: str = "auto", repeat: int = 1
                      ) -> dict[str, Any]:

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from PySide6 import QtCore
 
+from ..edit.collision_edit import summary as collision_summary
 from ..edit.session import EditSession, Prepared
 from ..scene.model import SceneError
 from . import style
@@ -185,11 +186,13 @@ class Editor(QtCore.QObject):
 
     # -- edits ------------------------------------------------------------------------------------
     def run(self, what: str, prepare: Callable[[], Prepared],
-            then: Callable[[Any], None] | None = None) -> bool:
+            then: Callable[[Any], None] | None = None,
+            summary: Callable[[Any], str] | None = None) -> bool:
         """Prepare an edit as a job, commit it here, then ``then(result)``; False when busy.
 
         ``prepare`` is a ``session.prepare_*`` call: it runs off the UI thread and
-        changes nothing, so a cancelled job's edit is simply not committed.
+        changes nothing, so a cancelled job's edit is simply not committed.  The status
+        message is ``"what: summary(result)"``, or ``"what: done"``.
         """
         def done(prepared: Prepared) -> None:
             try:
@@ -199,7 +202,7 @@ class Editor(QtCore.QObject):
                 return
             if then is not None:
                 then(result)
-            self.message.emit(f"{what}: done")
+            self.message.emit(f"{what}: {summary(result) if summary is not None else 'done'}")
 
         return self.jobs.run(f"{what.capitalize()}...", prepare, done,
                              lambda text: self.error.emit(f"Cannot {what}", text),
@@ -274,9 +277,7 @@ class Editor(QtCore.QObject):
         return self.run("resolve collisions",
                         lambda: self.session.prepare_avoid_collisions(
                             cancel=lambda: self.jobs.cancelled, **options),
-                        lambda report: self.message.emit(
-                            f"collisions: {report['pairs_closer_than_r_before']} close pairs "
-                            f"before, {report['pairs_closer_than_r_after']} after"))
+                        summary=collision_summary)
 
     def resolve_overlap(self, cages: list[str] | None = None, keep: str = "original",
                         **options: Any) -> bool:
@@ -290,7 +291,8 @@ class Editor(QtCore.QObject):
                         lambda: self.session.prepare_resolve_overlap(
                             chosen, keep=keep, cancel=lambda: self.jobs.cancelled, **options),
                         lambda report: self.select([report["cages"]["id"]]
-                                                   if keep == "merged" else chosen))
+                                                   if keep == "merged" else chosen),
+                        summary=collision_summary)
 
     def undo(self) -> bool:
         return bool(self.now("undo", self.session.undo))

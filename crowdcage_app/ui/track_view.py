@@ -236,6 +236,10 @@ class TrackView(pg.PlotWidget):
         scene = self.scene_data
         if scene is None:
             return
+        # A view framing every track keeps framing them when an edit moves their ends
+        # (a time warp ends walkers later, its undo earlier); one zoomed in stays.
+        shown, before = self.viewbox.viewRange()[0], (self._t0, self._t1)
+        framed = shown[0] <= self._t0 and shown[1] >= self._t1
         self._char = scene.point_character()
         n_points = scene.n_points
         self._frame = np.arange(n_points, dtype=np.int64) - scene.offsets[:-1][self._char]
@@ -255,6 +259,8 @@ class TrackView(pg.PlotWidget):
         self.refresh_rows()
         if fit:
             self.fit()
+        elif framed and (self._t0, self._t1) != before:
+            self.fit_time()
 
     def refresh_rows(self) -> None:
         """Redraw after ``scene.track_rows`` changed (a re-sort or a row drag)."""
@@ -281,9 +287,15 @@ class TrackView(pg.PlotWidget):
 
     def fit(self) -> None:
         """Frame every track (the F key)."""
-        n = self.n_rows
-        self.setRange(xRange=(self._t0, self._t1 if self._t1 > self._t0 else self._t0 + 1.0),
-                      yRange=(-0.5, max(n, 1) - 0.5), padding=0.02)
+        self.setRange(xRange=self._time_range(), yRange=(-0.5, max(self.n_rows, 1) - 0.5),
+                      padding=0.02)
+
+    def fit_time(self) -> None:
+        """Frame every track's times, keeping the rows shown."""
+        self.setXRange(*self._time_range(), padding=0.02)
+
+    def _time_range(self) -> tuple[float, float]:
+        return self._t0, self._t1 if self._t1 > self._t0 else self._t0 + 1.0
 
     # -- time -------------------------------------------------------------------------------------
     def set_time(self, t: float) -> None:
