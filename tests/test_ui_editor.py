@@ -207,7 +207,10 @@ def test_a_drag_preview_draws_the_moved_paths_and_release_all_of_them(window, qt
     press(view, start)
     for k in range(1, 8):
         move(view, start + QtCore.QPointF(0, -10 * k))
-    qtbot.waitUntil(lambda: window.drags._shown > 0, timeout=10_000)
+    # The preview of the last move (an earlier one may be shown first when the solver
+    # is quick enough to answer a move before the next arrives).
+    drags = window.drags
+    qtbot.waitUntil(lambda: drags._shown_request == drags.last_request > 0, timeout=10_000)
     # The paths drawn are the cage's map of the boundary on screen (eq. 3 with the
     # padding blend), every other frame of the still picture; the scene is untouched.
     boundary = item.vertices[:len(cage.boundary)]
