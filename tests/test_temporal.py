@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 
 from crowdcage_app.geometry.mvc import mean_value_coordinates
 from crowdcage_app.scene.importers import import_trajectories
+from crowdcage_app.solve import temporal
 from crowdcage_app.solve.snapback import SnapbackError
 from crowdcage_app.solve.temporal import (TemporalProblem, TrackPoints, interval_ratios,
                                           new_times, sync_rows, time_rows, track_points,
@@ -392,3 +393,21 @@ def benchmark(repeat: int = 20) -> None:
 
 if __name__ == "__main__":
     benchmark()
+
+
+def test_a_round_adds_the_most_violated_rows_of_distinct_directions():
+    _, offsets, times, polygon, track = setup(6)
+    n = len(polygon)
+    problem = TemporalProblem(polygon, *vertex_rows([0, n // 2], n), track=track, active=0)
+    candidates = np.arange(len(problem.pairs))[::-1]
+    added = problem._distinct(candidates, n)
+    assert added[0] == candidates[0] and 1 < len(added) <= n
+    rows = problem._rates.rows(added)
+    unit = rows / np.linalg.norm(rows, axis=1, keepdims=True)
+    cos = np.abs(unit @ unit.T)[np.triu_indices(len(added), 1)]
+    assert cos.max() <= temporal.DISTINCT_COS
+    # Consecutive frames of one track are nearly parallel: the plain n most violated
+    # would have taken some such pairs.
+    plain = problem._rates.rows(candidates[:n])
+    plain = plain / np.linalg.norm(plain, axis=1, keepdims=True)
+    assert np.abs(plain @ plain.T)[np.triu_indices(n, 1)].max() > temporal.DISTINCT_COS

@@ -79,6 +79,17 @@ from .smooth_constraints import SmoothConstraints
 from .snapback import SnapbackError
 
 _SOLVED = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+#: A pair joins the QP when its rate is this far (times ``min_rate``) below the floor.
+#: Smaller violations are within the QP solvers' accuracy and the pull-back removes
+#: them; chasing them made every re-solve find new ones (1e-6: a warm Table 2 row e
+#: snapback took 3 rounds where 1e-4 takes 1).
+ADD_TOLERANCE = 1e-4
+#: The rows added in one cutting-plane round differ in direction: each has ``|cos| <=``
+#: this with every row added before it in the round.  The most violated pairs are
+#: neighbouring frames with nearly parallel rows, which add little and slow OSQP down
+#: (row e's first snapback: 2.28 s in 37 rounds with the plain n most violated, 0.71 s
+#: in 16 with distinct ones; its QPs 1.5 -> 0.03 s).
+DISTINCT_COS = 0.95
 
 
 class TrackPoints(NamedTuple):
@@ -482,10 +493,11 @@ class TemporalProblem:
         # range: near the optimum.
         step = within[0] - self.u
         x = free
-        tolerance = -1e-6 * self._min_rate
+        tolerance = -ADD_TOLERANCE * self._min_rate
         while True:
-            # Cutting planes: every pair checked, the n most violated join the QP (their
-            # neighbours often follow without being added).  Before the first solve
+            # Cutting planes: every pair checked, the n most violated of distinct
+            # directions join the QP (their neighbours often follow without being
+            # added).  Before the first solve
             # the check is at the unconstrained minimiser, and only if no row of the
             # QP excludes it yet is its worst pair added, lest the QP return it;
             # otherwise the rows stay as they are, so that a warm call need not set
@@ -504,8 +516,7 @@ class TemporalProblem:
             missing = ~self._in_working[index] & violated
             if stats["rounds"] and not missing.any():
                 break
-            worst = np.argsort(values[missing])[:take]
-            added = index[missing][worst]
+            added = self._distinct(index[missing][np.argsort(values[missing])], take)
             self.working = np.union1d(self.working, added)
             self._in_working[added] = True
             step = self._solve_qp(q, step, stats)
@@ -564,6 +575,25 @@ class TemporalProblem:
         return None
 
     # -- internals --------------------------------------------------------------------
+    def _distinct(self, candidates: np.ndarray, take: int) -> np.ndarray:
+        """Up to ``take`` of the pairs ``candidates`` (most violated first), greedily in
+        order, skipping any within :data:`DISTINCT_COS` of one already taken."""
+        candidates = candidates[:50 * take]
+        if take <= 1 or len(candidates) <= 1:
+            return candidates[:take]
+        rows = self._rates.rows(candidates)
+        unit = rows / np.maximum(np.linalg.norm(rows, axis=1, keepdims=True), 1e-300)
+        closest = np.zeros(len(candidates))     # largest |cos| to a taken row
+        taken = np.zeros(len(candidates), dtype=bool)
+        for _ in range(take):
+            free = np.flatnonzero(~taken & (closest <= DISTINCT_COS))
+            if not len(free):
+                break
+            j = free[0]
+            taken[j] = True
+            np.maximum(closest, np.abs(unit @ unit[j]), out=closest)
+        return candidates[taken]
+
     def _targets(self, targets: np.ndarray) -> np.ndarray:
         f = np.asarray(targets, dtype=np.float64).reshape(-1)
         if len(f) != len(self._f0):
