@@ -62,6 +62,7 @@ import scipy.sparse.linalg as spla
 from .cage_terms import AffinePoints, DistancePairs, LinearTerm
 
 WC, WM, WB = 100.0, 20.0, 20.0   # weights of eq. (5) as in the paper
+_PAIR_BLOCK = 2048   # E_B pairs per block: their rows (655 KB for 40 unknowns) stay in cache
 # A pivot of the factorisation below this fraction of the largest diagonal entry means
 # a null space up to rounding (a translation without handles gives ~1e-16).
 _SINGULAR = 1e-12
@@ -251,12 +252,10 @@ class CageSolver:
             if rows.shape != (len(self._distance.rest_length), u):
                 raise ValueError(f"distance: expected rows (K, {u})")
             self._h_b = self._wb2 * _kron2(self._gram(rows))
-            # Eq. (7)'s targets are formed along the pairs, (2, K): both products of
-            # an iteration then run over contiguous rows and the target update is in
-            # place (0.94 against 1.32 ms an iteration for row e's 19,019 pairs).
+            # Eq. (7)'s targets are formed along the pairs, (2, K), so that their update
+            # is in place (0.94 against 1.32 ms an iteration for row e's 19,019 pairs).
             self._rest_diff_t = np.ascontiguousarray(self._distance.difference(self.rest).T)
             self._b_rows = np.ascontiguousarray(rows)
-            self._b_rows_t = np.ascontiguousarray(rows.T)
             self._b_offsets_t = np.ascontiguousarray(self._distance.difference.offsets.T)
 
         self.factorizations = 0
@@ -412,23 +411,33 @@ class CageSolver:
         return SolveResult(x.reshape(-1, 2).copy(), done, converged, step / self._diagonal)
 
     def _distance_rhs(self, x: np.ndarray) -> np.ndarray:
-        """``E_B``'s linear term / -2, with eq. (7)'s targets from the unknowns ``x``."""
-        return self._wb2 * (self._distance_goal(x) @ self._b_rows).T.reshape(-1)
+        """``E_B``'s linear term / -2, with eq. (7)'s targets from the unknowns ``x``.
 
-    def _distance_goal(self, x: np.ndarray) -> np.ndarray:
-        """``(2, K)`` right side of ``rows @ X = goal.T``: eq. (7)'s target minus offsets."""
-        target = x.reshape(-1, 2).T @ self._b_rows_t
-        target += self._b_offsets_t
+        Over blocks of pairs: each block's rows are read for its targets and again, from
+        the cache, for its share of the term (5 iterations at row e's 19,019 pairs: 3.0
+        against 4.5 ms with two passes over all the rows).
+        """
+        term = np.zeros((2, self.n_unknowns))
+        for start in range(0, len(self._b_rows), _PAIR_BLOCK):
+            block = slice(start, start + _PAIR_BLOCK)
+            term += self._distance_goal(x, block) @ self._b_rows[block]
+        return self._wb2 * term.T.reshape(-1)
+
+    def _distance_goal(self, x: np.ndarray, block: slice = slice(None)) -> np.ndarray:
+        """``(2, K)`` right side of ``rows @ X = goal.T`` for the pairs ``block``: eq.
+        (7)'s target minus offsets."""
+        offsets = self._b_offsets_t[:, block]
+        target = (self._b_rows[block] @ x.reshape(-1, 2)).T + offsets
         length = np.sqrt(target[0] * target[0] + target[1] * target[1])
-        rest = self._distance.rest_length
-        if length.min() > 0:
+        rest = self._distance.rest_length[block]
+        if length.min(initial=np.inf) > 0:
             target *= rest / length
         else:
             # A collapsed pair has no direction; aim at its rest offset.
             ok = length > 0
             target[:, ok] *= rest[ok] / length[ok]
-            target[:, ~ok] = self._rest_diff_t[:, ~ok]
-        target -= self._b_offsets_t
+            target[:, ~ok] = self._rest_diff_t[:, block][:, ~ok]
+        target -= offsets
         return target
 
     # -- snapback -------------------------------------------------------------------
