@@ -49,8 +49,9 @@ milliseconds, each the median over ``repeat`` runs in this process:
     The scene file (without cages) written and read.
 
 Frames and updates are timed in one loop, one of each per round, so that they see
-the same (shared, noisy) machine; the floors in a loop of their own after them.  ``setup_ms`` (the cage build with its
-MVC) and ``begin_ms`` (the gesture set-up) are measured once and are not targets.
+the same (shared, noisy) machine; the floors in a loop of their own after them.
+``setup_ms`` (the cage build with its MVC) and ``begin_ms`` (the gesture set-up) are
+measured once and are not targets.
 
 The scene is :func:`crowdcage_app.scene.samples.table2` plus interactions, since the
 paper's scenes had them: every other pair of side-by-side neighbours in every other

@@ -10,8 +10,8 @@ So it is stored transposed, ``(m, k)``, in float32: half the bytes, in the layou
 streams (a bare product of row e's size took 68 ms row-major in float64, 36 ms
 transposed, 24 ms transposed in float32 here).  Rounding stays small because the
 product is of the boundary's *displacement*, not of its positions: the error is at
-most ``~ m * 2**-24`` of the largest vertex displacement (about 3e-6 of it for 40
-vertices; see :attr:`EnclosedUpdate.relative_error`), whatever the scene's
+most ``(m + 2) 2**-24`` of the largest vertex displacement (2.5e-6 of it for 40
+vertices in a convex cage; see ``EnclosedUpdate.relative_error``), whatever the scene's
 coordinates, and a point that does not move (``gamma = 0``, or a boundary back where
 it was) keeps its float64 position bit for bit.
 

@@ -497,11 +497,10 @@ class TemporalProblem:
         while True:
             # Cutting planes: every pair checked, the n most violated of distinct
             # directions join the QP (their neighbours often follow without being
-            # added).  Before the first solve
-            # the check is at the unconstrained minimiser, and only if no row of the
-            # QP excludes it yet is its worst pair added, lest the QP return it;
-            # otherwise the rows stay as they are, so that a warm call need not set
-            # OSQP up again.
+            # added).  Before the first solve the check is at the unconstrained
+            # minimiser, and only if no row of the QP excludes it yet is its worst
+            # pair added, lest the QP return it; otherwise the rows stay as they are,
+            # so that a warm call need not set OSQP up again.
             if stats["rounds"]:
                 bounds = self._rates.bounds(x)
                 low_pairs = self._rates.below(x, bounds=bounds)
