@@ -280,7 +280,8 @@ def test_spatial_cage_on_real_data(zara):
     assert cage.boundary.shape == (40, 2) and cage.rows.shape == (0,)
     assert cage.padding.min() == 0.0 and cage.padding.max() <= 1.0
     assert cage.params == {"margin": 1.0, "max_vertices": 40, "concavity": 0.3,
-                           "scale": [1.0, 1.0], "padding_depth": None}
+                           "scale": [1.0, 1.0], "padding_depth": None,
+                           "boundary_interactions": "keep"}
     # Paths that stay inside from end to end are not blended.
     everything = build_cage("c2", "spatial", np.array([[-8, 4], [7, 4], [7, 21], [-8, 21]],
                                                       float), zara.points, offsets=zara.offsets)
@@ -414,5 +415,10 @@ def test_make_cage_refuses_bad_input(zara, kwargs, message):
 def test_params_of_an_older_cage_are_completed():
     assert cage_params("spatial", base={"margin": 0.7, "note": "ignored"}) == {
         "margin": 0.7, "max_vertices": 40, "concavity": 0.3, "scale": [1.0, 1.0],
-        "padding_depth": None}
+        "padding_depth": None, "boundary_interactions": "keep"}
     assert cage_params("temporal", base={"margin": 0.7}, margin=0.2)["margin"] == 0.2
+    assert "boundary_interactions" not in cage_params("temporal")
+    with pytest.raises(CageError, match="boundary_interactions: 'glue' is not one of keep"):
+        cage_params("spatial", boundary_interactions="glue")
+    with pytest.raises(CageError, match="unknown cage parameter 'boundary_interactions'"):
+        cage_params("temporal", boundary_interactions="keep")

@@ -10,8 +10,13 @@ dragged end stretch far beyond the ratio 2 and snapback has real work.  Figures,
 milliseconds, each the median over ``repeat`` runs in this process:
 
 ``solve_ms``
-    One drag frame of warm-started ARAP iterations (``SpatialGesture.solve``), for
-    ``repeat`` mouse moves along the last half of the drag.
+    One drag frame of warm-started ARAP iterations (``SpatialGesture.solve`` with
+    ``bounded=False``, the paper's drag), for ``repeat`` mouse moves along the last
+    half of the drag.
+``bounded_solve_ms``
+    The editor's drag frame on the same stretch: the solve, projected into the edge
+    range by the snapback and cut back to the amplification bound
+    (``SpatialGesture.solve``).
 ``update_ms``
     The update of every enclosed point with the padding blend,
     ``SpatialGesture.values`` (what a commit writes): float32 weights, transposed, on
@@ -203,13 +208,13 @@ def _spatial(scene: Scene, m: int, repeat: int) -> tuple[dict, list, list, np.nd
     start = gesture.dragged_start
     goal = np.array([h["to"] for h in handles])
     for k in range(1, WARMUP_FRAMES + 1):   # the first half of the drag
-        gesture.solve(start + (goal - start) * (0.5 * k / WARMUP_FRAMES))
+        gesture.solve(start + (goal - start) * (0.5 * k / WARMUP_FRAMES), bounded=False)
     names = ("solve", "frame", "update", "floor", "floor_t", "floor_t32")
     times: dict[str, list[float]] = {name: [] for name in names}
     for k in range(1, repeat + 1):          # mouse moves along the second half
         targets = start + (goal - start) * (0.5 + 0.5 * k / repeat)
         t0 = time.perf_counter()
-        solved = gesture.solve(targets)
+        solved = gesture.solve(targets, bounded=False)
         t1 = time.perf_counter()
         gesture.values(solved)
         t2 = time.perf_counter()
@@ -241,7 +246,13 @@ def _spatial(scene: Scene, m: int, repeat: int) -> tuple[dict, list, list, np.nd
     result = gesture.snap_result
     gesture.solution = dragged.copy()
     release_ms, _ = _once_ms(lambda: session.release(cage_id))
-    out = {"setup_ms": setup_ms, "begin_ms": begin_ms}
+    bounded = []
+    for k in range(1, repeat + 1):          # the editor's frames: kept in range
+        t0 = time.perf_counter()
+        gesture.solve(start + (goal - start) * (0.5 + 0.5 * k / repeat))
+        bounded.append((time.perf_counter() - t0) * 1e3)
+    out = {"setup_ms": setup_ms, "begin_ms": begin_ms,
+           "bounded_solve_ms": statistics.median(bounded)}
     out.update({f"{name}_ms": statistics.median(values) for name, values in times.items()})
     out.update({"snapback_ms": snapback_ms,
                 "release_ms": release_ms, "snapback_method": result.method,

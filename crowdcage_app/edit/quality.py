@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..scene.model import Cage, Scene
+from ..scene.model import Cage, Scene, SpatialInteractions
 from ..solve.snapback import edge_ratios as snapback_edge_ratios
 from ..solve.snapback import polygon_edges
 from ..solve.temporal import interval_ratios
@@ -29,16 +29,51 @@ def edge_ratios(cage: Cage) -> np.ndarray:
     return snapback_edge_ratios(now, rest, polygon_edges(len(rest)))
 
 
+def spatial_residuals(points: np.ndarray, offsets: np.ndarray,
+                      inter: SpatialInteractions) -> np.ndarray:
+    """Violation of eq. (1) per spatial interaction, metres: ``(K,)`` float64.
+
+    The larger of the two lines of eq. (1) (``c`` seen from ``b``, ``d`` from ``a``).
+    """
+    if not len(inter):
+        return np.zeros(0)
+    t = tangents(points, offsets)
+    pa, pb = offsets[inter.a] + inter.i, offsets[inter.b] + inter.j
+    ra = points[pa] - points[pb] - from_local(inter.c, t[pb])
+    rb = points[pb] - points[pa] - from_local(inter.d, t[pa])
+    return np.maximum(np.hypot(*ra.T), np.hypot(*rb.T))
+
+
+def changed_interactions(before: np.ndarray, after: np.ndarray, offsets: np.ndarray,
+                         inter: SpatialInteractions, index: np.ndarray,
+                         tol: float = 1e-6) -> np.ndarray:
+    """The interactions ``index`` whose eq. (1) residual an edit changed by over ``tol`` m.
+
+    Parameters
+    ----------
+    before, after : (P, 2) float64
+        The scene's points before and after the edit.
+    offsets : (N + 1,) int64
+    inter : SpatialInteractions
+    index : (q,) int64
+
+    Returns
+    -------
+    (r,) int64
+        A subset of ``index``, ascending.
+    """
+    index = np.asarray(index, dtype=np.int64)
+    change = np.abs(spatial_residuals(after, offsets, inter)[index]
+                    - spatial_residuals(before, offsets, inter)[index])
+    return np.sort(index[change > tol])
+
+
 def interaction_residuals(scene: Scene) -> dict[str, float]:
     """Largest violation of eq. (1) in metres and of eq. (2) in seconds (0 when none)."""
     out = {"spatial_max_m": 0.0, "temporal_max_s": 0.0}
-    inter = scene.spatial
-    if len(inter):
-        t = tangents(scene.points, scene.offsets)
-        pa, pb = scene.offsets[inter.a] + inter.i, scene.offsets[inter.b] + inter.j
-        ra = scene.points[pa] - scene.points[pb] - from_local(inter.c, t[pb])
-        rb = scene.points[pb] - scene.points[pa] - from_local(inter.d, t[pa])
-        out["spatial_max_m"] = float(max(np.hypot(*ra.T).max(), np.hypot(*rb.T).max()))
+    if len(scene.spatial):
+        out["spatial_max_m"] = float(spatial_residuals(scene.points, scene.offsets,
+                                                       scene.spatial).max())
     inter = scene.temporal
     if len(inter):
         ta = scene.times[scene.offsets[inter.a] + inter.i]

@@ -26,7 +26,7 @@ class ScriptError(SceneError):
 
 # op name -> (required fields, optional fields)
 OPS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
-    "lasso": (("polygon",), ("id", "space", "margin", "max_vertices")),
+    "lasso": (("polygon",), ("id", "space", "margin", "max_vertices", "boundary_interactions")),
     "drag": (("cage", "handles"), ("pins",)),
     "release": (("cage",), ()),
     "cut": (("cage", "line"), ("ids",)),
@@ -36,6 +36,7 @@ OPS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "convert": (("cage",), ("id",)),
     "sort_tracks": (("key",), ("angle", "cage", "order")),
     "delete": (("cage",), ()),
+    "set_cage": (("cage", "boundary_interactions"), ()),
     "avoid_collisions": ((), ("radius", "max_iterations", "obstacles_only", "strategy")),
     "resolve_overlap": (("cages",), ("radius", "keep", "strategy")),
     "undo": ((), ()),
@@ -74,7 +75,8 @@ def _apply(session: EditSession, op: dict[str, Any]) -> Any:
     if name == "lasso":
         return session.lasso(op["polygon"], space=op.get("space", "spatial"),
                              margin=op.get("margin"), max_vertices=op.get("max_vertices"),
-                             cage_id=op.get("id"))
+                             cage_id=op.get("id"),
+                             boundary_interactions=op.get("boundary_interactions"))
     if name == "drag":
         return session.drag(op["cage"], op["handles"], op.get("pins", ()))
     if name == "release":
@@ -97,6 +99,8 @@ def _apply(session: EditSession, op: dict[str, Any]) -> Any:
                                    order=op.get("order"))
     if name == "delete":
         return session.delete_cage(op["cage"])
+    if name == "set_cage":
+        return session.set_cage(op["cage"], op["boundary_interactions"])
     if name == "avoid_collisions":
         return session.avoid_collisions(radius=op.get("radius"),
                                         max_iterations=op.get("max_iterations"),

@@ -25,10 +25,12 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..geometry import cage_ops
-from ..geometry.cage_build import CageError, build_cage, make_cage
+from ..geometry.cage_build import CageError, build_cage, cage_params, make_cage
 from ..geometry.tracks import track_locations, track_order
 from ..scene.model import Cage, Scene
+from ..solve.cage_terms import carried_points
 from .history import Command, History
+from .quality import changed_interactions
 from .spatial_edit import EditError, Handle, SpatialGesture
 from .temporal_edit import TemporalGesture
 
@@ -50,6 +52,8 @@ class EditParams:
     weights: dict[str, float] = field(default_factory=lambda: {"c": 100.0, "m": 20.0, "b": 20.0})
     collision_radius: float = 0.5         # metres
     collision_strategy: str = "auto"      # "auto" (walkers may wait), "spatial", "temporal"
+    boundary_interactions: str = "keep"   # new spatial cages: "keep", "relax" or "carry"
+    max_amplification: float = 1.5        # no point of a drag frame moves more x the handle
 
     def cage_params(self, space: str, margin: float | None = None,
                     max_vertices: int | None = None) -> dict[str, Any]:
@@ -270,19 +274,75 @@ class EditSession:
 
     # -- cage operations -------------------------------------------------------------
     def lasso(self, polygon: Any, space: str = "spatial", margin: float | None = None,
-              max_vertices: int | None = None, cage_id: str | None = None) -> str:
-        """Make a cage around the free points inside ``polygon`` (q, 2); returns its id."""
-        return self.commit(self.prepare_lasso(polygon, space, margin, max_vertices, cage_id))
+              max_vertices: int | None = None, cage_id: str | None = None,
+              boundary_interactions: str | None = None) -> str:
+        """Make a cage around the free points inside ``polygon`` (q, 2); returns its id.
+
+        ``boundary_interactions`` (spatial cages: ``keep``, ``relax`` or ``carry``;
+        default :attr:`EditParams.boundary_interactions`) says what its drags do with
+        interactions the boundary cuts.
+        """
+        return self.commit(self.prepare_lasso(polygon, space, margin, max_vertices, cage_id,
+                                              boundary_interactions))
 
     def prepare_lasso(self, polygon: Any, space: str = "spatial", margin: float | None = None,
-                      max_vertices: int | None = None, cage_id: str | None = None) -> Prepared:
+                      max_vertices: int | None = None, cage_id: str | None = None,
+                      boundary_interactions: str | None = None) -> Prepared:
         """:meth:`lasso`, computed and not applied."""
         revision = self.scene.revision
         cage_id = self._check_new_id(cage_id)
+        params = self.params.cage_params(space, margin, max_vertices)
+        if space == "spatial":
+            params["boundary_interactions"] = (boundary_interactions if boundary_interactions
+                                               is not None else self.params.boundary_interactions)
+        elif boundary_interactions is not None:
+            raise CageError("boundary_interactions: only spatial cages have it")
         cage = build_cage(cage_id, space, np.asarray(polygon, dtype=np.float64),
                           self.locations(space), offsets=self.scene.offsets,
-                          taken=self.taken(), **self.params.cage_params(space, margin, max_vertices))
+                          taken=self.taken(), **params)
+        if cage.params.get("boundary_interactions") == "carry":
+            cage = self._carrying(cage)
         return self._replacing(revision, "lasso", (), [cage], cage_id)
+
+    def set_cage(self, cage_id: str, boundary_interactions: str) -> None:
+        """Change what a spatial cage's drags do with interactions its boundary cuts.
+
+        ``carry`` adds the outside partners' interacting frames to the cage (a rebuilt
+        cage); ``keep`` and ``relax`` change only the setting, so switching away from
+        ``carry`` keeps the frames it added.  One undo step.
+        """
+        self.commit(self.prepare_set_cage(cage_id, boundary_interactions))
+
+    def prepare_set_cage(self, cage_id: str, boundary_interactions: str) -> Prepared:
+        """:meth:`set_cage`, computed and not applied."""
+        revision = self.scene.revision
+        cage = self.cage(cage_id)
+        if cage.space != "spatial":
+            raise CageError(f"cage {cage_id!r} is temporal: boundary_interactions is a "
+                            f"setting of spatial cages")
+        params = cage_params("spatial", base=cage.params,
+                             boundary_interactions=boundary_interactions)
+        changed = dataclasses.replace(cage, params=params)
+        if boundary_interactions == "carry":
+            changed = self._carrying(changed)
+        return self._replacing(revision, "set cage", (cage_id,), [changed])
+
+    def _carrying(self, cage: Cage) -> Cage:
+        """``cage`` rebuilt with the outside partners of the interactions it cuts.
+
+        The partners' frames that another cage holds stay outside (a point belongs to
+        at most one cage); the cage keeps its deformed shape only when nothing is added.
+        """
+        inter = self.scene.spatial
+        free = np.ones(self.scene.n_points, dtype=bool)
+        for other in self.taken(cage.id):
+            free[other.point_indices] = False
+        extra = carried_points(cage.point_indices, self.scene.offsets, inter.a, inter.i,
+                               inter.b, inter.j, free)
+        if not len(extra):
+            return cage
+        return self._rebuilt(cage, np.union1d(cage.point_indices, extra), self.scene.points,
+                             self.scene.times)
 
     def cut(self, cage_id: str, polyline: Any, ids: Sequence[str] | None = None) -> tuple[str, str]:
         """Cut a cage in two along ``polyline`` (q, 2); returns the two new ids."""
@@ -380,7 +440,8 @@ class EditSession:
         dragged = [Handle.parse(h, dragged=True) for h in handles]
         pinned = [Handle.parse(p, dragged=False) for p in pins]
         if cage.space == "spatial":
-            gesture: Gesture = SpatialGesture(self.scene, cage, dragged, pinned, self.params.weights)
+            gesture: Gesture = SpatialGesture(self.scene, cage, dragged, pinned, self.params.weights,
+                                              self.params.edge_ratio, self.params.max_amplification)
         else:
             gesture = TemporalGesture(self.scene, cage, dragged, pinned, self.params.weights,
                                       self.params.interval_ratio)
@@ -439,9 +500,26 @@ class EditSession:
         boundary = gesture.snapback(self.params.edge_ratio if spatial else self.params.interval_ratio)
         self.apply_drag(gesture, boundary, label="drag")
         result = gesture.snap_result
-        return {"snapback_ms": (time.perf_counter() - start) * 1e3, "method": result.method,
-                ("edge_ratio_range" if spatial else "interval_ratio_range"):
-                    [result.ratio_min, result.ratio_max]}
+        out = {"snapback_ms": (time.perf_counter() - start) * 1e3, "method": result.method,
+               ("edge_ratio_range" if spatial else "interval_ratio_range"):
+                   [result.ratio_min, result.ratio_max]}
+        if spatial:
+            out.update(self._spatial_release_report(gesture))
+        return out
+
+    def _spatial_release_report(self, gesture: SpatialGesture) -> dict[str, Any]:
+        """Where the handles landed and, for ``relax``, the left-out interactions that changed."""
+        report: dict[str, Any] = {"landing": gesture.landing(),
+                                  "boundary_interactions": gesture.mode,
+                                  "cut_interactions": int(len(gesture.cut))}
+        if gesture.mode == "relax":
+            before = self.scene.points.copy()
+            before[gesture.cage.point_indices] = gesture.values_now
+            report["relaxed_interactions"] = int(len(gesture.relaxed))
+            report["relaxed_changed"] = changed_interactions(
+                before, self.scene.points, self.scene.offsets, self.scene.spatial,
+                gesture.relaxed).tolist()
+        return report
 
     def attach_clip(self, clip: Any, characters: Sequence[int] | None = None) -> int:
         """Give a BVH clip (a path or a loaded ``Clip``) to characters (default: all).
@@ -550,7 +628,8 @@ class EditSession:
         temporal = cage.space == "temporal"
         where = track_locations(times, self.scene.offsets, cage.rows) if temporal else points
         params = {k: v for k, v in cage.params.items()
-                  if k in ("margin", "max_vertices", "concavity", "scale", "padding_depth")}
+                  if k in ("margin", "max_vertices", "concavity", "scale", "padding_depth",
+                           "boundary_interactions")}
         return make_cage(cage.id if cage_id is None else cage_id, cage.space, where,
                          point_indices, offsets=self.scene.offsets,
                          rows=cage.rows if temporal else None, **params)

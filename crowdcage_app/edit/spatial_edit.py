@@ -1,4 +1,4 @@
-"""One drag gesture on a spatial cage: handles -> ARAP solve -> enclosed points -> snapback.
+"""One drag gesture on a spatial cage: handles -> ARAP solve -> bounded frame -> snapback.
 
 The unknowns are the cage's boundary vertices (the reduced basis: interior mesh vertices
 follow them by mean value coordinates), so each drag frame solves a ``2m x 2m`` system
@@ -9,6 +9,33 @@ that is factorised once per gesture.  Enclosed points are affine in the boundary
 which is eq. (4) with the padding blend of section 4.2 applied to the edit so far; the
 whole update is one ``(k, m) @ (m, 2)`` product
 (:class:`~crowdcage_app.solve.enclosed_update.EnclosedUpdate`).
+
+Beyond the paper, every frame the user sees is one the release keeps:
+
+- the user's handles and pins are hard (weight ``HARD_SCALE`` times ``wc``: they land
+  to about 1e-6 of the drag), the relative constraints of interactions cut by the
+  boundary keep the paper's ``wc``;
+- a solved frame whose boundary edges leave the snapback range is projected back into
+  it by the snapback itself (handles at full weight);
+- a frame is then cut back along the way from the last shown frame until its boundary
+  edges and the probed path segments (between consecutive enclosed points, all of
+  them up to ``PROBES``, else an even sample; ratios to their length at the start of
+  the gesture) are in the range, and no probed enclosed point moves more than
+  ``max_amplification`` (default 1.5) times the dragged handle's own move;
+- so the release finds the last frame in range and keeps it: the preview is the result.
+
+The paper's snapback bounds only the boundary edges.  Inside, the mean value
+coordinates can squash the mesh far more where no path runs (0.11 on zara02 against
+0.68 for the paths there), so the paths themselves are what the frames are checked on.
+
+Interactions at the boundary follow the cage's ``boundary_interactions``
+(:data:`~crowdcage_app.geometry.cage_build.BOUNDARY_INTERACTIONS`): ``keep`` pins the
+inside side of those the boundary cuts (section 5.1, Figure 5); ``relax`` leaves out of
+the drag every interaction that does not move wholly with the cage, the cut ones and
+those in the padding too (its blend moves the two sides by different amounts, so eq. 1
+would fight even a translation: on zara01 a lone handle's translation was held at 0%
+with them, 100% without); ``carry`` cages were made with the partners' interacting
+frames inside (the interactions still cut are kept).
 """
 
 from __future__ import annotations
@@ -16,13 +43,29 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 
 from ..geometry.mvc import mean_value_coordinates
 from ..scene.model import Cage, Scene, SceneError
 from ..solve.arap import CageSolver, SolveError, reduced_basis
-from ..solve.cage_terms import AffinePoints, interaction_terms, relative_constraint_pins
+from ..solve.cage_terms import (AffinePoints, cut_interactions, interaction_terms,
+                                relative_constraint_pins, rigid_interactions)
 from ..solve.enclosed_update import EnclosedUpdate
-from ..solve.snapback import SnapbackError, polygon_edges, snapback
+from ..solve.snapback import RATIO_TOL, SnapbackError, edge_ratios, polygon_edges, snapback
+
+#: User handles and pins weigh this many times ``wc`` (eq. 5): hard, to ~1e-6 of a drag.
+HARD_SCALE = 100.0
+#: Default bound: no probed point of a frame moves more than this times the dragged
+#: handle's own move.
+MAX_AMPLIFICATION = 1.5
+#: Most enclosed points probed for the amplification bound (an even sample beyond).
+PROBES = 4096
+#: A handle within this fraction of its drag from the target has landed.
+LANDED = 0.02
+#: Seconds the snapback may take to project one drag frame into range.
+PROJECTION_BUDGET = 0.03
+#: Bisection steps of the cut back along the way from the last shown frame.
+_BISECTIONS = 12
 
 
 class EditError(SceneError):
@@ -89,31 +132,68 @@ class SpatialGesture:
     cage : Cage
         A spatial cage of ``scene``.
     dragged, pinned : list of Handle
-        Dragged handles (with targets) and pins; at least one in total.
+        Dragged handles (with targets) and pins; at least one in total.  A point handle
+        or pin must lie inside the cage as it is now.
     weights : dict
         ``{"c": wc, "m": wm, "b": wb}`` of eq. (5).
+    ratio : (2,) float
+        The snapback range of edge-length ratios every frame is kept in.
+    max_amplification : float
+        No probed enclosed point of a frame moves more than this times the dragged
+        handle's own move (``inf``: no bound).  The default forbids swinging a group
+        about a pin farther than 1.5 times the handle's distance from it.
+
+    Attributes
+    ----------
+    mode : str
+        The cage's ``boundary_interactions``.
+    cut : (q,) int64
+        Scene spatial interactions the boundary cuts.
+    relaxed : (r,) int64
+        Scene spatial interactions the drag leaves out (``relax`` only).
+    held_by : (s, 2) float64
+        Where the relative constraints hold the crowd (``keep`` / ``carry``), for the view.
+    limit : str or None
+        What held the last frame back: ``"edge ratio"`` (a boundary edge),
+        ``"path stretch"`` (a path segment), ``"amplification"`` or None.
     """
 
     field = "points"
 
     def __init__(self, scene: Scene, cage: Cage, dragged: list[Handle], pinned: list[Handle],
-                 weights: dict[str, float]) -> None:
+                 weights: dict[str, float], ratio: tuple[float, float] = (0.5, 2.0),
+                 max_amplification: float = MAX_AMPLIFICATION) -> None:
         if not dragged and not pinned:
             raise EditError(f"cage {cage.id!r}: a drag needs at least one handle")
         m = len(cage.boundary)
         self.cage = cage
+        self.ratio = (float(ratio[0]), float(ratio[1]))
+        self.max_amplification = float(max_amplification)
+        _check_inside(dragged, "handle", cage.current_boundary, cage.id)
+        _check_inside(pinned, "pin", cage.current_boundary, cage.id)
+        self.values_now = scene.points[cage.point_indices]
         self.now = cage.current_boundary.copy()
         interior = cage.vertices[m:]
         self.basis = reduced_basis(mean_value_coordinates(interior, cage.boundary)
                                    if len(interior) else np.zeros((0, m)))
-        self.values_now = scene.points[cage.point_indices]
         self.enclosed = EnclosedUpdate(cage.mvc, cage.padding, self.values_now, self.now)
+        self._edges = polygon_edges(m)
         inter = scene.spatial
+        self.mode = cage.params.get("boundary_interactions", "keep")
+        self.cut = np.flatnonzero(cut_interactions(cage.point_indices, scene.offsets, inter.a,
+                                                   inter.i, inter.b, inter.j))
+        use = np.ones(len(inter), dtype=bool)
+        if self.mode == "relax":
+            use = rigid_interactions(cage.point_indices, cage.padding, scene.offsets,
+                                     inter.a, inter.i, inter.b, inter.j)
+        self.relaxed = np.flatnonzero(~use)
+        a, i, b, j = inter.a[use], inter.i[use], inter.b[use], inter.j[use]
         motion, distance = interaction_terms(scene.points, scene.offsets, cage.point_indices,
-                                             self.enclosed, inter.a, inter.i, inter.b, inter.j,
-                                             inter.c, inter.d)
+                                             self.enclosed, a, i, b, j, inter.c[use],
+                                             inter.d[use])
         relative = np.searchsorted(cage.point_indices, relative_constraint_pins(
-            cage.point_indices, scene.offsets, inter.a, inter.i, inter.b, inter.j))
+            cage.point_indices, scene.offsets, a, i, b, j))
+        self.held_by = self.values_now[relative]
         handles = [self._handle_map(h) for h in dragged + pinned]
         self.n_dragged = len(dragged)
         pairs = self.enclosed.take(relative)
@@ -123,20 +203,55 @@ class SpatialGesture:
             [h(self.now) for h in handles[self.n_dragged:]] + [self.values_now[relative]])
         self.dragged_start = np.array([h(self.now)[0] for h in handles[:self.n_dragged]]
                                       ).reshape(-1, 2)
+        handle_weights = np.r_[np.full(len(handles), weights["c"] * HARD_SCALE),
+                               np.full(len(relative), weights["c"])]
         try:
             self.solver = CageSolver(cage.vertices, cage.triangles, self.basis, self.handles,
-                                     motion=motion, distance=distance,
+                                     handle_weights=handle_weights, motion=motion,
+                                     distance=distance,
                                      wc=weights["c"], wm=weights["m"], wb=weights["b"])
         except (SolveError, ValueError) as exc:
             raise EditError(f"cage {cage.id!r}: cannot set up the solve ({exc})") from None
+        step = max(1, len(cage.point_indices) // PROBES)
+        self._probes = self.enclosed.take(np.arange(0, len(cage.point_indices), step))
+        self._probes_now = self._probes(self.now)
+        self._segments, self._segment_rest = self._probe_segments(scene.offsets)
         self.solution = self.now.copy()
+        self.limit: str | None = None
         self._started = False
+        self._project = True
+
+    def _probe_segments(self, offsets: np.ndarray) -> tuple[AffinePoints, np.ndarray]:
+        """Up to ``PROBES`` path segments between consecutive enclosed points (even sample).
+
+        Returns their difference maps and their lengths now; segments of length zero (a
+        walker standing still) have no ratio and are left out.
+        """
+        index = self.cage.point_indices
+        owner = np.searchsorted(offsets, index, side="right") - 1
+        pairs = np.flatnonzero((index[1:] == index[:-1] + 1) & (owner[1:] == owner[:-1]))
+        pairs = pairs[::max(1, len(pairs) // PROBES)]
+        rest = np.hypot(*(self.values_now[pairs + 1] - self.values_now[pairs]).T)
+        keep = rest > 0
+        pairs = pairs[keep]
+        return self.enclosed.take(pairs + 1) - self.enclosed.take(pairs), rest[keep]
 
     def _handle_map(self, handle: Handle) -> AffinePoints:
         return AffinePoints(handle_row(handle, self.now, self.cage.id), np.zeros((1, 2)))
 
-    def solve(self, dragged_targets: np.ndarray, iterations: int = 5) -> np.ndarray:
-        """Boundary ``(m, 2)`` for dragged handle targets ``(h, 2)``, warm-started."""
+    def _dragged_points(self, boundary: np.ndarray) -> np.ndarray:
+        """``(h, 2)`` where the dragged handles are for a boundary ``(m, 2)``."""
+        return self.handles.take(slice(0, self.n_dragged))(boundary)
+
+    def solve(self, dragged_targets: np.ndarray, iterations: int = 5,
+              bounded: bool = True) -> np.ndarray:
+        """Boundary ``(m, 2)`` for dragged handle targets ``(h, 2)``, warm-started.
+
+        The frame is the ARAP solve, projected into the edge-ratio range and cut back to
+        the amplification bound (see the module docstring); ``limit`` says which bound
+        held it.  ``bounded=False`` gives the bare ARAP solve, as the paper's drag does
+        (the benchmark's Table 2 figures).
+        """
         targets = np.vstack([np.asarray(dragged_targets, dtype=np.float64).reshape(-1, 2),
                              self.fixed_targets])
         try:
@@ -145,25 +260,113 @@ class SpatialGesture:
         except SolveError as exc:
             raise EditError(f"cage {self.cage.id!r}: solve failed ({exc}); scene unchanged") from None
         self._started = True
-        self.solution = result.unknowns.copy()
+        if not bounded:
+            self.solution, self.limit = result.unknowns, None
+            return self.solution
+        candidate, projected = result.unknowns, False
+        if self._project and not self._in_range(candidate):
+            candidate, projected = self._projected(candidate), True
+        self.solution, limit = self._cut_back(self.solution, candidate)
+        self.limit = limit or ("edge ratio" if projected else None)
         return self.solution
 
-    def snapback(self, ratio: tuple[float, float], dragged_scale: float = 0.1) -> np.ndarray:
+    def _within(self, ratios: np.ndarray) -> bool:
+        slack = RATIO_TOL * 10
+        return bool(ratios.min(initial=1.0) >= self.ratio[0] * (1 - slack)
+                    and ratios.max(initial=1.0) <= self.ratio[1] * (1 + slack))
+
+    def _in_range(self, boundary: np.ndarray) -> bool:
+        return self._within(edge_ratios(boundary, self.cage.boundary, self._edges))
+
+    def _projected(self, boundary: np.ndarray) -> np.ndarray:
+        """The snapback of a solved boundary, handles at full weight (or it as it is)."""
+        H, g, _ = self.solver.quadratic_form()
+        try:
+            projected, _ = snapback(H, g, self.cage.boundary, boundary, edges=self._edges,
+                                    tau=self.ratio, time_budget=PROJECTION_BUDGET)
+        except SnapbackError:
+            # The cut back keeps the frame in range; a projection that failed once in
+            # this gesture would spend its budget on every later frame as well.
+            self._project = False
+            return boundary
+        return np.asarray(projected, dtype=np.float64)
+
+    def _violation(self, boundary: np.ndarray) -> str | None:
+        """The first bound a boundary ``(m, 2)`` breaks (see :attr:`limit`), or None."""
+        if not self._in_range(boundary):
+            return "edge ratio"
+        if not self._within(np.hypot(*self._segments(boundary).T) / self._segment_rest):
+            return "path stretch"
+        if self.n_dragged:
+            moved = np.hypot(*(self._dragged_points(boundary) - self.dragged_start).T).max()
+            probes = np.hypot(*(self._probes(boundary) - self._probes_now).T).max()
+            if probes > self.max_amplification * moved + 1e-9 * (1.0 + moved):
+                return "amplification"
+        return None
+
+    def _cut_back(self, shown: np.ndarray, candidate: np.ndarray
+                  ) -> tuple[np.ndarray, str | None]:
+        """The farthest boundary from ``shown`` towards ``candidate`` within the bounds.
+
+        ``shown`` (the last frame, or the cage as it is) is within them; they are checked
+        at ``shown + f (candidate - shown)`` by bisection on ``f``.  Returns the boundary
+        and the bound ``candidate`` breaks (None when it breaks none).
+        """
+        limit = self._violation(candidate)
+        if limit is None:
+            return candidate, None
+        low, high = 0.0, 1.0
+        for _ in range(_BISECTIONS):
+            mid = 0.5 * (low + high)
+            if self._violation(shown + mid * (candidate - shown)) is None:
+                low = mid
+            else:
+                high = mid
+        return shown + low * (candidate - shown), limit
+
+    def snapback(self, ratio: tuple[float, float], dragged_scale: float = 1.0) -> np.ndarray:
         """Release: pull every boundary edge's length ratio into ``ratio``.
 
-        The dragged handles' weight is scaled by ``dragged_scale`` as the paper does, so
-        the cage may leave them to get back into range.
+        Frames are kept in range while dragging, so with the same range this keeps the
+        last frame (method ``"unchanged"``).  ``dragged_scale`` scales the dragged
+        handles' weight (the paper lowers it to 0.1 so that the cage may leave them).
         """
         scale = np.ones(len(self.handles.rows))
         scale[:self.n_dragged] = dragged_scale
         H, g, _ = self.solver.quadratic_form(scale)
         try:
             boundary, self.snap_result = snapback(H, g, self.cage.boundary, self.solution,
-                                                  edges=polygon_edges(len(self.now)), tau=ratio)
+                                                  edges=self._edges, tau=ratio)
         except SnapbackError as exc:
             raise EditError(f"cage {self.cage.id!r}: snapback failed ({exc})") from None
         self.solution = np.asarray(boundary, dtype=np.float64).copy()
         return self.solution
+
+    def landing(self, targets: np.ndarray | None = None) -> dict:
+        """How far the dragged handles got towards ``targets`` (default: the last solve's).
+
+        Returns
+        -------
+        dict
+            ``moved_m`` and ``asked_m`` (the largest of the handles), ``fraction``
+            (moved / asked, 1 without a drag), ``limit`` (what held them) and
+            ``held_by`` (count, centroid and bounding box of the relative constraints).
+        """
+        if targets is None:
+            targets = self.solver.targets[:self.n_dragged]
+        targets = np.asarray(targets, dtype=np.float64).reshape(-1, 2)
+        reached = self._dragged_points(self.solution)
+        asked = float(np.hypot(*(targets - self.dragged_start).T).max(initial=0.0))
+        moved = float(np.hypot(*(reached - self.dragged_start).T).max(initial=0.0))
+        missed = float(np.hypot(*(reached - targets).T).max(initial=0.0))
+        held = {"count": int(len(self.held_by))}
+        if len(self.held_by):
+            held["centroid"] = self.held_by.mean(axis=0).tolist()
+            held["bbox"] = [*self.held_by.min(axis=0).tolist(), *self.held_by.max(axis=0).tolist()]
+        landed = missed <= LANDED * asked
+        return {"asked_m": asked, "moved_m": moved, "missed_m": missed,
+                "fraction": 1.0 if asked == 0 else 1.0 - missed / asked,
+                "limit": None if landed else self.limit, "held_by": held}
 
     def values(self, boundary: np.ndarray) -> np.ndarray:
         """Enclosed points ``(k, 2)`` for a boundary ``(m, 2)``: the update product
@@ -174,3 +377,18 @@ class SpatialGesture:
     def mesh(self, boundary: np.ndarray) -> np.ndarray:
         """All mesh vertices ``(n, 2)`` for a boundary ``(m, 2)``."""
         return self.basis @ boundary
+
+
+def _check_inside(handles: list[Handle], kind: str, boundary: np.ndarray, cage_id: str) -> None:
+    """Refuse a point handle or pin outside the cage as it is now (one line)."""
+    points = [h.point for h in handles if h.point is not None]
+    if not points:
+        return
+    polygon = shapely.Polygon(boundary)
+    # Points on the boundary itself count as inside (a tolerance of 1e-9 of the cage).
+    size = float(np.ptp(boundary, axis=0).max())
+    inside = shapely.dwithin(polygon, shapely.points(np.array(points)), 1e-9 * size)
+    for point, ok in zip(points, inside):
+        if not ok:
+            raise EditError(f"{kind} point ({point[0]:g}, {point[1]:g}) is outside cage "
+                            f"{cage_id!r}; put it inside the cage or on its boundary")

@@ -55,12 +55,17 @@ DEFAULT_MAX_VERTICES = 40
 DEFAULT_CONCAVITY = 0.3
 TEMPORAL_MARGIN = 0.5
 DEFAULT_SCALE = (1.0, 1.0)
+#: What a spatial cage's drags do with interactions that have one side outside it:
+#: ``keep`` them (the paper's relative constraints pin the inside side), ``relax`` them
+#: (the drag ignores them; they stay in the scene), or ``carry`` the outside partner's
+#: interacting frames into the cage when it is made, so that groups move together.
+BOUNDARY_INTERACTIONS = ("keep", "relax", "carry")
 
 #: Build parameters a cage gets in each space when the caller names none.
 SPACE_DEFAULTS: dict[str, dict[str, Any]] = {
     "spatial": {"margin": DEFAULT_MARGIN, "max_vertices": DEFAULT_MAX_VERTICES,
                 "concavity": DEFAULT_CONCAVITY, "scale": list(DEFAULT_SCALE),
-                "padding_depth": None},
+                "padding_depth": None, "boundary_interactions": "keep"},
     "temporal": {"margin": TEMPORAL_MARGIN, "max_vertices": DEFAULT_MAX_VERTICES,
                  "concavity": DEFAULT_CONCAVITY, "scale": list(DEFAULT_SCALE),
                  "padding_depth": None},
@@ -96,13 +101,15 @@ def cage_params(space: str, base: dict[str, Any] | None = None, **overrides: Any
         unknown keys are ignored.
     **overrides
         ``margin``, ``max_vertices``, ``concavity``, ``scale`` (``(s_time, s_row)``)
-        and ``padding_depth``; a value of None keeps the base or default.
+        and ``padding_depth``; for spatial cages also ``boundary_interactions``
+        (:data:`BOUNDARY_INTERACTIONS`).  A value of None keeps the base or default.
 
     Returns
     -------
     dict
         JSON data: ``margin`` float, ``max_vertices`` int, ``concavity`` float,
-        ``scale`` list of two floats, ``padding_depth`` float or None.
+        ``scale`` list of two floats, ``padding_depth`` float or None; spatial cages
+        also ``boundary_interactions`` str.
     """
     if space not in Cage.SPACES:
         raise CageError(f"space: {space!r} is not one of {Cage.SPACES}")
@@ -122,9 +129,16 @@ def cage_params(space: str, base: dict[str, Any] | None = None, **overrides: Any
     depth = params["padding_depth"]
     if depth is not None and not (np.isfinite(depth) and depth >= 0):
         raise CageError(f"padding_depth: must be a distance >= 0, got {depth!r}")
-    return {"margin": float(params["margin"]), "max_vertices": int(params["max_vertices"]),
-            "concavity": float(params["concavity"]), "scale": [float(s) for s in scale],
-            "padding_depth": None if depth is None else float(depth)}
+    checked = {"margin": float(params["margin"]), "max_vertices": int(params["max_vertices"]),
+               "concavity": float(params["concavity"]), "scale": [float(s) for s in scale],
+               "padding_depth": None if depth is None else float(depth)}
+    if "boundary_interactions" in defaults:
+        mode = params["boundary_interactions"]
+        if mode not in BOUNDARY_INTERACTIONS:
+            raise CageError(f"boundary_interactions: {mode!r} is not one of "
+                            f"{', '.join(BOUNDARY_INTERACTIONS)}")
+        checked["boundary_interactions"] = mode
+    return checked
 
 
 def select_points(lasso: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -469,7 +483,8 @@ def build_cage(cage_id: str, space: str, lasso: np.ndarray, points: np.ndarray, 
                margin: float | None = None, max_vertices: int | None = None,
                concavity: float | None = None, offsets: np.ndarray | None = None,
                padding_depth: float | None = None,
-               scale: tuple[float, float] | None = None, taken: Any = None) -> Cage:
+               scale: tuple[float, float] | None = None, taken: Any = None,
+               boundary_interactions: str | None = None) -> Cage:
     """A cage around the free points a lasso selects, with its coordinates and padding.
 
     Parameters
@@ -493,6 +508,8 @@ def build_cage(cage_id: str, space: str, lasso: np.ndarray, points: np.ndarray, 
         of each path's arc length.  Needs ``offsets``.
     taken : None, (P,) bool, (t,) int64 or sequence of Cage
         Points already in other cages, which the lasso never takes (:func:`free_points`).
+    boundary_interactions : str, optional
+        Spatial cages only (:data:`BOUNDARY_INTERACTIONS`); default ``keep``.
 
     Returns
     -------
@@ -516,7 +533,9 @@ def build_cage(cage_id: str, space: str, lasso: np.ndarray, points: np.ndarray, 
         rows = points[offsets[:-1], 1]
     return make_cage(cage_id, space, points, index, offsets=offsets, rows=rows,
                      margin=margin, max_vertices=max_vertices, concavity=concavity,
-                     scale=scale, padding_depth=padding_depth)
+                     scale=scale, padding_depth=padding_depth,
+                     **({} if boundary_interactions is None
+                        else {"boundary_interactions": boundary_interactions}))
 
 
 def lasso_region(lasso: np.ndarray) -> shapely.Geometry:

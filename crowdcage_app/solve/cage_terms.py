@@ -278,6 +278,55 @@ def interaction_terms(points: np.ndarray, path_offsets: np.ndarray, point_indice
     return motion, distance_pairs(pa.take(near), pb.take(near), points[ga], points[gb])
 
 
+def cut_interactions(point_indices: np.ndarray, path_offsets: np.ndarray, a: np.ndarray,
+                     i: np.ndarray, b: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """Which interactions the cage boundary cuts: one side inside, the other outside.
+
+    Parameters
+    ----------
+    point_indices : (k,) int64
+        Points inside the cage, ascending.
+    path_offsets : (N + 1,) int64
+    a, i, b, j : (K,) int64
+
+    Returns
+    -------
+    (K,) bool
+    """
+    inside = np.zeros(int(path_offsets[-1]), dtype=bool)
+    inside[point_indices] = True
+    return inside[path_offsets[a] + i] != inside[path_offsets[b] + j]
+
+
+def rigid_interactions(point_indices: np.ndarray, padding: np.ndarray,
+                       path_offsets: np.ndarray, a: np.ndarray, i: np.ndarray, b: np.ndarray,
+                       j: np.ndarray) -> np.ndarray:
+    """Which interactions move wholly with the cage: both sides and their neighbours
+    along their paths (the tangents of eq. 1) inside it with padding weight 1.
+
+    Parameters
+    ----------
+    point_indices : (k,) int64
+        Points inside the cage, ascending.
+    padding : (k,) float64
+        Their blend weights.
+    path_offsets : (N + 1,) int64
+    a, i, b, j : (K,) int64
+
+    Returns
+    -------
+    (K,) bool
+    """
+    full = np.zeros(int(path_offsets[-1]), dtype=bool)
+    full[point_indices[padding == 1.0]] = True
+    ok = np.ones(len(a), dtype=bool)
+    for character, frame in ((a, i), (b, j)):
+        g = path_offsets[character] + frame
+        start, end = path_offsets[character], path_offsets[character + 1] - 1
+        ok &= full[g] & full[np.maximum(g - 1, start)] & full[np.minimum(g + 1, end)]
+    return ok
+
+
 def relative_constraint_pins(point_indices: np.ndarray, path_offsets: np.ndarray,
                              a: np.ndarray, i: np.ndarray, b: np.ndarray, j: np.ndarray
                              ) -> np.ndarray:
@@ -307,8 +356,44 @@ def relative_constraint_pins(point_indices: np.ndarray, path_offsets: np.ndarray
     cut = inside[ga] != inside[gb]
     g = np.where(inside[ga], ga, gb)[cut]
     owner = np.where(inside[ga], a, b)[cut]
+    return _with_neighbours(g, owner, path_offsets, inside)
+
+
+def carried_points(point_indices: np.ndarray, path_offsets: np.ndarray, a: np.ndarray,
+                   i: np.ndarray, b: np.ndarray, j: np.ndarray, free: np.ndarray) -> np.ndarray:
+    """The outside partners' interacting frames of interactions the cage cuts.
+
+    ``carry`` mode: these points (each partner's frame and its two neighbours along
+    its path, where they are ``free``) join the cage, so that the group moves together.
+
+    Parameters
+    ----------
+    point_indices : (k,) int64
+        Points inside the cage, ascending.
+    path_offsets : (N + 1,) int64
+    a, i, b, j : (K,) int64
+    free : (P,) bool
+        Points no other cage holds.
+
+    Returns
+    -------
+    (q,) int64
+        Global point indices outside the cage, ascending.
+    """
+    inside = np.zeros(int(path_offsets[-1]), dtype=bool)
+    inside[point_indices] = True
+    ga, gb = path_offsets[a] + i, path_offsets[b] + j
+    cut = inside[ga] != inside[gb]
+    g = np.where(inside[ga], gb, ga)[cut]
+    owner = np.where(inside[ga], b, a)[cut]
+    return _with_neighbours(g, owner, path_offsets, free & ~inside)
+
+
+def _with_neighbours(g: np.ndarray, owner: np.ndarray, path_offsets: np.ndarray,
+                     allowed: np.ndarray) -> np.ndarray:
+    """Points ``g`` and their neighbours along their paths ``owner``, where ``allowed``."""
     start, end = path_offsets[owner], path_offsets[owner + 1]
     candidates = np.concatenate([g, g - 1, g + 1])
     same_path = (candidates >= np.tile(start, 3)) & (candidates < np.tile(end, 3))
     candidates = candidates[same_path]
-    return np.unique(candidates[inside[candidates]]).astype(np.int64)
+    return np.unique(candidates[allowed[candidates]]).astype(np.int64)
