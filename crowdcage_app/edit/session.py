@@ -494,13 +494,29 @@ class EditSession:
         gesture = self._gesture
         if gesture is None or gesture.cage.id != cage_id:
             raise EditError(f"cage {cage_id!r} is not being dragged: drag it before a release")
+        return self.finish_drag(gesture)
+
+    def finish_drag(self, gesture: Gesture, snap: bool = True) -> dict[str, Any]:
+        """Commit a gesture's last frame, merged into its undo step; returns a report.
+
+        ``snap``: the release, which snaps back into the ratio range and closes the
+        gesture; the report has ``snapback_ms``, ``method``, the ratio range and, for
+        spatial cages, where the handles landed (:meth:`_spatial_release_report`).
+        Without it the frame is committed as it is and the gesture stays open (an edit
+        script's drag op before its release op).  The editor's solver thread and
+        :meth:`release` both end drags here.
+        """
+        if not snap:
+            self.apply_drag(gesture, gesture.solution)
+            return {}
         self._gesture = None
         start = time.perf_counter()
         spatial = gesture.cage.space == "spatial"
         boundary = gesture.snapback(self.params.edge_ratio if spatial else self.params.interval_ratio)
+        snapback_ms = (time.perf_counter() - start) * 1e3
         self.apply_drag(gesture, boundary, label="drag")
         result = gesture.snap_result
-        out = {"snapback_ms": (time.perf_counter() - start) * 1e3, "method": result.method,
+        out = {"snapback_ms": snapback_ms, "method": result.method,
                ("edge_ratio_range" if spatial else "interval_ratio_range"):
                    [result.ratio_min, result.ratio_max]}
         if spatial:

@@ -13,7 +13,7 @@ whole update is one ``(k, m) @ (m, 2)`` product
 Beyond the paper, every frame the user sees is one the release keeps:
 
 - the user's handles and pins are hard (weight ``HARD_SCALE`` times ``wc``: they land
-  to about 1e-6 of the drag), the relative constraints of interactions cut by the
+  to about 1e-7 of the drag), the relative constraints of interactions cut by the
   boundary keep the paper's ``wc``;
 - a solved frame whose boundary edges leave the snapback range is projected back into
   it by the snapback itself (handles at full weight);
@@ -53,8 +53,8 @@ from ..solve.cage_terms import (AffinePoints, cut_interactions, interaction_term
 from ..solve.enclosed_update import EnclosedUpdate
 from ..solve.snapback import RATIO_TOL, SnapbackError, edge_ratios, polygon_edges, snapback
 
-#: User handles and pins weigh this many times ``wc`` (eq. 5): hard, to ~1e-6 of a drag.
-HARD_SCALE = 100.0
+#: User handles and pins weigh this many times ``wc`` (eq. 5): hard, to ~1e-7 of a drag.
+HARD_SCALE = 1000.0
 #: Default bound: no probed point of a frame moves more than this times the dragged
 #: handle's own move.
 MAX_AMPLIFICATION = 1.5
@@ -392,3 +392,28 @@ def _check_inside(handles: list[Handle], kind: str, boundary: np.ndarray, cage_i
         if not ok:
             raise EditError(f"{kind} point ({point[0]:g}, {point[1]:g}) is outside cage "
                             f"{cage_id!r}; put it inside the cage or on its boundary")
+
+
+_LIMITS = {"edge ratio": "a cage edge at its ratio limit",
+           "path stretch": "a path stretched to the ratio limit",
+           "amplification": "points would outrun the handle"}
+
+
+def landing_summary(report: dict) -> str:
+    """One status line from a spatial release report (:meth:`EditSession.finish_drag`),
+    the most important first (a status bar cuts the end)."""
+    landing = report["landing"]
+    if landing["limit"] is None:
+        text = f"drag: landed ({landing['moved_m']:.2f} m)"
+    else:
+        text = (f"drag: held at {landing['fraction']:.0%} of {landing['asked_m']:.2f} m "
+                f"({_LIMITS[landing['limit']]})")
+        held = landing["held_by"]
+        if held["count"]:
+            x, y = held["centroid"]
+            text += (f"; {held['count']} points of interactions cut by the cage hold it, "
+                     f"around ({x:.1f}, {y:.1f}): Cage > Boundary Interactions > Relax")
+    if "relaxed_interactions" in report:
+        text += (f"; {report['relaxed_interactions']} interactions relaxed, "
+                 f"{len(report['relaxed_changed'])} changed")
+    return text

@@ -77,6 +77,7 @@ class TemporalGesture:
         self.solution = self.now.copy()
         self._targets = np.concatenate([self.dragged_start[:, 0], self.pin_targets])
         self.snap_result = None
+        self.held_by = np.zeros((0, 2))    # no relative constraints in time (spatial only)
 
     def _sync(self, scene: Scene, t_rest: np.ndarray):
         """Eq. (2) rows for the temporal interactions with at least one side inside."""

@@ -96,6 +96,18 @@ ACTIONS: tuple[ActionSpec, ...] = (
                "Turn the selected cage into a temporal one, or back", toolbar=True),
     ActionSpec("delete", "&Delete Cage", "&Cage", (_Std.Delete,),
                "Remove the selected cages (the paths stay)", toolbar=True),
+    ActionSpec("interactions_keep", "&Keep (Pin the Inside Side)", "&Cage", (),
+               "Drags of the selected cage (of new cages if none is selected) keep "
+               "interactions its boundary cuts by pinning their inside side (the paper)",
+               group="boundary_interactions", submenu="&Boundary Interactions"),
+    ActionSpec("interactions_relax", "&Relax", "&Cage", (),
+               "Drags of the selected cage (of new cages if none is selected) leave out "
+               "interactions its boundary cuts and those in its padding; they stay in the scene",
+               group="boundary_interactions", submenu="&Boundary Interactions"),
+    ActionSpec("interactions_carry", "&Carry the Partners", "&Cage", (),
+               "Take the outside partners' interacting frames into the selected cage (new "
+               "cages if none is selected), so that groups move together",
+               group="boundary_interactions", submenu="&Boundary Interactions"),
     ActionSpec("resolve", "&Resolve Collisions", "&Cage", (),
                "Push colliding characters apart and out of obstacles (section 6), radius "
                "from the parameters panel",

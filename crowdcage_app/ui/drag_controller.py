@@ -16,6 +16,7 @@ import time
 import numpy as np
 from PySide6 import QtCore
 
+from ..edit.spatial_edit import landing_summary
 from .cage_item import Handle
 from .editor import Editor
 from .solver_thread import SolveResult, SolverThread
@@ -173,9 +174,10 @@ class DragController(QtCore.QObject):
             self.cancel()
 
     # -- results ---------------------------------------------------------------------------------
-    def _ready(self, number: int, start) -> None:
+    def _ready(self, number: int, start, held) -> None:
         if number == self.gesture:
             self.start = np.asarray(start)
+            self.editor.spatial.show_held(held)
 
     def _solved(self, result: SolveResult) -> None:
         if result.gesture != self.gesture:
@@ -213,6 +215,7 @@ class DragController(QtCore.QObject):
     def _end(self) -> None:
         """The gesture is over; a commit redraws through the scene's change signal."""
         cage_id, self.gesture, self.cage_id = self.cage_id, None, None
+        self.editor.spatial.show_held(np.zeros((0, 2)))
         self.finished.emit(cage_id)
 
     def _report(self, result: SolveResult) -> None:
@@ -221,10 +224,12 @@ class DragController(QtCore.QObject):
                 f"preview {self._preview_ms:.1f} ms · {self._shown} frames shown of "
                 f"{self._requests} moves")
         if "snapback_ms" in t:
-            lo, hi = result.info["ratio_range"]
+            lo, hi = result.info.get("edge_ratio_range") or result.info["interval_ratio_range"]
             text += (f" · snapback {t['snapback_ms']:.0f} ms ({result.info['method']}, "
                      f"ratios {lo:.2f}-{hi:.2f})")
         self.stats.emit(text)
+        if "landing" in result.info:
+            self.editor.message.emit(landing_summary(result.info))
 
     def _layer(self, cage_id: str):
         space = self.editor.session.cage(cage_id).space

@@ -294,6 +294,31 @@ class Editor(QtCore.QObject):
                                                    if keep == "merged" else chosen),
                         summary=collision_summary)
 
+    def boundary_interactions(self) -> str:
+        """The setting of the one selected spatial cage, or that new cages get."""
+        cages = [self.session.cage(c) for c in self.selected_cages]
+        if len(cages) == 1 and cages[0].space == "spatial":
+            return cages[0].params.get("boundary_interactions", "keep")
+        return self.session.params.boundary_interactions
+
+    def set_boundary_interactions(self, mode: str) -> bool:
+        """Set it on the selected spatial cage (one undo step, as a job: ``carry``
+        rebuilds the cage), or for new cages when no spatial cage is selected."""
+        cages = [c for c in self.selected_cages if self.session.cage(c).space == "spatial"]
+        if not cages:
+            self.session.params.boundary_interactions = mode
+            self.message.emit(f"new cages: boundary interactions {mode}")
+            return True
+        if len(cages) > 1:
+            self.error.emit("Boundary Interactions",
+                            "boundary interactions: select one spatial cage")
+            self.selection_changed.emit()     # the menu shows the setting as it was
+            return False
+        cage_id = cages[0]
+        return self.run(f"boundary interactions of {cage_id}",
+                        lambda: self.session.prepare_set_cage(cage_id, mode),
+                        summary=lambda _: mode)
+
     def undo(self) -> bool:
         return bool(self.now("undo", self.session.undo))
 

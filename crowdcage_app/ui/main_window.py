@@ -17,6 +17,7 @@ import numpy as np
 from PySide6 import QtCore, QtGui, QtWidgets
 
 from ..edit.session import EditSession
+from ..geometry.cage_build import BOUNDARY_INTERACTIONS
 from ..scene.csv_export import export_csv
 from ..scene.fileformat import load_scene, save_scene
 from ..scene.importers import import_trajectories
@@ -157,6 +158,8 @@ class MainWindow(QtWidgets.QMainWindow):
             "overlap_keep": edit("resolve_overlap", None, "original"),
             "overlap_merge": edit("resolve_overlap", None, "merged"),
             "auto_resolve": self._set_auto_resolve,
+            **{f"interactions_{mode}": edit("set_boundary_interactions", mode)
+               for mode in BOUNDARY_INTERACTIONS},
             "sort_id": edit("sort_tracks", "id"), "sort_x": edit("sort_tracks", "x"),
             "sort_y": edit("sort_tracks", "y"), "sort_axis": self.sort_axis_dialog,
             "sort_timing": edit("sort_tracks", "timing"),
@@ -166,6 +169,10 @@ class MainWindow(QtWidgets.QMainWindow):
             "links": self.spatial.show_links,
             **self.motion.handlers(),
         }
+
+    def _show_boundary_interactions(self) -> None:
+        """Check the Boundary Interactions entry of the selected cage (or of new cages)."""
+        self.actions[f"interactions_{self.editor.boundary_interactions()}"].setChecked(True)
 
     def _set_auto_resolve(self, on: bool) -> None:
         self.auto_resolve = on
@@ -211,6 +218,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self.editor.events.history_changed.connect(self._history_changed)
         self.drags.stats.connect(self.stats_label.setText)
         self.drags.released.connect(self._released)
+        self.editor.selection_changed.connect(self._show_boundary_interactions)
+        self.editor.events.history_changed.connect(lambda _: self._show_boundary_interactions())
         self.params_panel.set_params(self.session.params)
         self.motion.set_session(self.session, self.editor)
         self.editor.set_quality_overlay(self.actions["quality"].isChecked())

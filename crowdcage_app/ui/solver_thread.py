@@ -61,8 +61,8 @@ class SolveResult:
     timings : dict
         ``solve_ms``, ``update_ms`` and, for a release, ``snapback_ms``.
     info : dict
-        For a release: the snapback ``method`` and ``ratio_range`` (edge lengths of
-        a spatial cage, time intervals of a temporal one).
+        For a release: the report of :meth:`EditSession.finish_drag` (the snapback
+        ``method``, its ratio range and, for a spatial cage, ``landing``).
     """
 
     gesture: int
@@ -84,9 +84,10 @@ class SolverThread(QtCore.QThread):
 
     Signals
     -------
-    ready(int, object)
-        The gesture's solve is set up (``begin_drag`` returned): its number and the
-        dragged handles' start positions ``(h, 2)``.
+    ready(int, object, object)
+        The gesture's solve is set up (``begin_drag`` returned): its number, the
+        dragged handles' start positions ``(h, 2)`` and the points that interactions
+        cut by a spatial cage hold in place ``(q, 2)`` (empty for a temporal cage).
     solved(object)
         A :class:`SolveResult`.
     failed(int, str)
@@ -94,7 +95,7 @@ class SolverThread(QtCore.QThread):
         unchanged by it (unless an earlier commit of it had landed).
     """
 
-    ready = QtCore.Signal(int, object)
+    ready = QtCore.Signal(int, object, object)
     solved = QtCore.Signal(object)
     failed = QtCore.Signal(int, str)
 
@@ -235,7 +236,7 @@ class SolverThread(QtCore.QThread):
         self._session = session
         gesture = session.begin_drag(cage_id, handles, pins)
         self._gesture, self._boundary = gesture, gesture.now.copy()
-        self.ready.emit(number, gesture.dragged_start.copy())
+        self.ready.emit(number, gesture.dragged_start.copy(), gesture.held_by.copy())
 
     def _move(self, number: int, request: int, targets: np.ndarray, rows: np.ndarray) -> None:
         if self._gesture is None:
@@ -266,21 +267,13 @@ class SolverThread(QtCore.QThread):
         if gesture is None:
             raise EditError("the cage is not being dragged: drag it before a release")
         timings: dict[str, float] = {"solve_ms": self._solve_ms}
-        info: dict[str, Any] = {}
-        boundary = self._boundary
         if kind == "snap":
             self._gesture = None
-            start = time.perf_counter()
-            params = session.params
-            boundary = gesture.snapback(params.edge_ratio if gesture.cage.space == "spatial"
-                                        else params.interval_ratio)
-            timings["snapback_ms"] = _ms(start)
-            result = gesture.snap_result
-            info = {"method": result.method, "ratio_range": [result.ratio_min, result.ratio_max]}
         start = time.perf_counter()
-        session.apply_drag(gesture, boundary)
-        if kind == "snap":
-            session.end_drag()
-        timings["update_ms"] = _ms(start)
+        info = session.finish_drag(gesture, snap=kind == "snap")
+        timings["update_ms"] = _ms(start) - info.get("snapback_ms", 0.0)
+        if "snapback_ms" in info:
+            timings["snapback_ms"] = info["snapback_ms"]
+        boundary = gesture.solution
         self.solved.emit(SolveResult(number, self._request_no, kind, boundary,
                                      np.zeros(0, dtype=np.int64), np.zeros((0, 2)), timings, info))

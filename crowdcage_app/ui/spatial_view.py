@@ -96,8 +96,13 @@ class SpatialView(pg.PlotWidget):
         self.characters = _Glyphs(size=10, brush=CHARACTER_BRUSH,
                                              pen=pg.mkPen((60, 30, 0), width=1), pxMode=True)
         self.characters.setZValue(20)
+        # During a drag: the points that interactions cut by the cage hold in place.
+        self.held = pg.ScatterPlotItem(size=style.HELD_SIZE, symbol="s", pxMode=True,
+                                       brush=None, pen=style.pen(style.HELD_RGB, 1.5))
+        self.held.setZValue(25)
         self.addItem(self.links)
         self.addItem(self.characters)
+        self.addItem(self.held)
         self._obstacles: list[QtWidgets.QGraphicsPolygonItem] = []
         self.scene_data: Scene | None = None
         self._preview: _Preview | None = None    # a drag drawn over the scene's points
@@ -252,6 +257,14 @@ class SpatialView(pg.PlotWidget):
         if positions is preview.watched and now - self._glyphs_at >= GLYPH_INTERVAL_S:
             self._glyphs_at = now
             self._draw_glyphs()
+
+    def show_held(self, points: np.ndarray) -> None:
+        """Mark ``points (q, 2)`` as held in place (empty: no marks)."""
+        points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        if len(points):
+            self.held.setData(pos=points)
+        else:
+            self.held.clear()
 
     @property
     def drawn_points(self) -> np.ndarray:

@@ -1,0 +1,255 @@
+"""Drags on real crowds whose lassos cut groups (issue 18): bounded, honest frames.
+
+zara01, zara02 and students003 with their groups, for each of ``keep``, ``relax`` and
+``carry``.  The zara02 case is the issue's own: a lasso over [-6, 2] x [-8, 0], a point
+handle at (-2, -4) dragged to (-1, -3), pins at (-5, -4) and (1, -4).  Every drag frame
+must keep the boundary edges and every enclosed path segment in the ratio range, move
+no enclosed point more than 1.5 times the handle, and be what the release keeps.
+"""
+
+import copy
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from conftest import TRAJECTORIES
+from crowdcage_app.edit.quality import spatial_residuals
+from crowdcage_app.edit.script import ScriptError, check_script, run_script
+from crowdcage_app.edit.session import EditSession
+from crowdcage_app.edit.spatial_edit import EditError, landing_summary
+from crowdcage_app.geometry.cage_build import CageError
+from crowdcage_app.geometry.mvc import mean_value_coordinates
+from crowdcage_app.scene.fileformat import load_scene, save_scene
+from crowdcage_app.scene.importers import import_trajectories
+from crowdcage_app.scene.model import records_equal
+from crowdcage_app.solve.cage_terms import cut_interactions
+from crowdcage_app.solve.snapback import edge_ratios, polygon_edges
+
+RANGE = (0.5, 2.0)
+
+
+def box(x0, y0, x1, y1):
+    return [[x0, y0], [x1, y0], [x1, y1], [x0, y1]]
+
+
+# name -> (file, groups file, lasso, handle, target, pins)
+CASES = {
+    "zara02": ("ucy_zara02/obsmat.txt", None, box(-6, -8, 2, 0), (-2.0, -4.0), (-1.0, -3.0),
+               [(-5.0, -4.0), (1.0, -4.0)]),
+    "zara01": ("ucy_zara01/obsmat.txt", None, box(-4, 5, 4, 14), (0.0, 9.5), (0.5, 10.0),
+               [(-2.0, 9.5), (2.0, 9.5)]),
+    "students003": ("ucy_univ/students03_obsmat.txt", "ucy_univ/students03_groups.txt",
+                    box(-4, -4, 4, 4), (0.0, 0.0), (1.0, 0.5), [(-2.5, 0.0), (2.5, 0.0)]),
+}
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            source, groups = CASES[name][:2]
+            cache[name] = import_trajectories(
+                TRAJECTORIES / source, groups=TRAJECTORIES / groups if groups else None).scene
+        return copy.deepcopy(cache[name])
+    return get
+
+
+def path_segments(scene, index):
+    """Consecutive enclosed points of one path: ``(a, b)`` global indices."""
+    owner = np.searchsorted(scene.offsets, index, side="right") - 1
+    pair = (index[1:] == index[:-1] + 1) & (owner[1:] == owner[:-1])
+    return index[:-1][pair], index[1:][pair]
+
+
+def point_at(point, before, after):
+    """Where a point inside a cage goes when its boundary goes from ``before`` to ``after``."""
+    return (mean_value_coordinates(np.array([point]), before) @ after)[0]
+
+
+def drag_frames(session, cage_id, handle, target, pins, frames=10):
+    """The drag as the editor plays it; returns the gesture and every frame's boundary."""
+    gesture = session.begin_drag(cage_id, [{"point": list(handle), "to": list(target)}],
+                                 [{"point": list(p)} for p in pins])
+    start, goal = np.array(handle), np.array(target)
+    shown = [gesture.solve(start + (goal - start) * (k / frames)) for k in range(1, frames + 1)]
+    return gesture, shown
+
+
+@pytest.mark.parametrize("mode", ["keep", "relax", "carry"])
+@pytest.mark.parametrize("name", list(CASES))
+def test_every_frame_is_bounded_and_the_release_keeps_the_last(scenes, name, mode):
+    scene = scenes(name)
+    _, _, polygon, handle, target, pins = CASES[name]
+    session = EditSession(scene)
+    cage_id = session.lasso(polygon, boundary_interactions=mode)
+    cage = session.cage(cage_id)
+    before = scene.points.copy()
+    a, b = path_segments(scene, cage.point_indices)
+    rest = np.hypot(*(before[b] - before[a]).T)
+    a, b, rest = a[rest > 0], b[rest > 0], rest[rest > 0]
+    position = {g: k for k, g in enumerate(cage.point_indices)}
+    ia, ib = [position[g] for g in a], [position[g] for g in b]
+    gesture, shown = drag_frames(session, cage_id, handle, target, pins)
+    for boundary in shown:
+        ratios = edge_ratios(boundary, cage.boundary, polygon_edges(len(boundary)))
+        assert RANGE[0] - 1e-5 <= ratios.min() and ratios.max() <= RANGE[1] + 1e-5
+        values = gesture.values(boundary)
+        stretch = np.hypot(*(values[ib] - values[ia]).T) / rest
+        assert RANGE[0] - 1e-4 <= stretch.min() and stretch.max() <= RANGE[1] + 1e-4
+        moved = np.linalg.norm(point_at(handle, cage.boundary, boundary) - handle)
+        assert np.hypot(*(values - gesture.values_now).T).max() <= 1.5 * moved + 1e-6
+    last = gesture.values(shown[-1])
+    session.apply_drag(gesture, shown[-1])
+    report = session.release(cage_id)
+    # The release keeps the last frame: what the animator saw is the result.
+    assert report["method"] == "unchanged"
+    np.testing.assert_array_equal(scene.points[cage.point_indices], last)
+    after = session.cage(cage_id).current_boundary
+    np.testing.assert_array_equal(after, shown[-1])
+    for pin in pins:
+        assert np.linalg.norm(point_at(pin, cage.boundary, after) - pin) < 1e-6
+    landing = report["landing"]
+    reached = point_at(handle, cage.boundary, after)
+    asked = np.linalg.norm(np.subtract(target, handle))
+    assert landing["asked_m"] == pytest.approx(asked)
+    assert landing["missed_m"] == pytest.approx(np.linalg.norm(reached - target), abs=1e-6)
+    assert (landing["limit"] is None) == (landing["missed_m"] <= 0.02 * asked)
+    assert report["boundary_interactions"] == mode
+    if mode == "relax":
+        changed = spatial_residuals(scene.points, scene.offsets, scene.spatial) != \
+            spatial_residuals(before, scene.offsets, scene.spatial)
+        assert set(report["relaxed_changed"]) <= set(gesture.relaxed)
+        assert set(report["relaxed_changed"]) <= set(np.flatnonzero(changed))
+        assert report["relaxed_interactions"] == len(gesture.relaxed) > 0
+    else:
+        assert landing["held_by"]["count"] == len(gesture.held_by)
+    assert landing_summary(report).startswith(
+        "drag: landed" if landing["limit"] is None else "drag: held at")
+
+
+@pytest.mark.parametrize("name", ["zara01", "zara02"])
+def test_relax_lands_a_lone_handle_that_keep_holds(scenes, name):
+    _, _, polygon, handle, target, _ = CASES[name]
+    landed = {}
+    for mode in ("keep", "relax"):
+        session = EditSession(scenes(name))
+        cage_id = session.lasso(polygon, boundary_interactions=mode)
+        session.drag(cage_id, [{"point": list(handle), "to": list(target)}])
+        landed[mode] = session.release(cage_id)
+    keep, relax = landed["keep"], landed["relax"]
+    assert relax["landing"]["fraction"] >= 0.98 and relax["landing"]["limit"] is None
+    assert keep["landing"]["fraction"] < 0.9 and keep["landing"]["limit"] is not None
+    assert keep["landing"]["held_by"]["count"] > 50
+    assert "points of interactions cut by the cage hold it" in landing_summary(keep)
+    assert landing_summary(relax).startswith("drag: landed")
+
+
+def test_carry_takes_the_partners_frames_in_and_leaves_other_cages_alone(scenes):
+    scene = scenes("zara02")
+    _, _, polygon, *_ = CASES["zara02"]
+    inter = scene.spatial
+    session = EditSession(scene)
+    kept = session.cage(session.lasso(polygon, boundary_interactions="keep"))
+    cut_before = cut_interactions(kept.point_indices, scene.offsets, inter.a, inter.i,
+                                  inter.b, inter.j)
+    session.undo()
+    # Another cage holds part of the partners: those frames stay out of the new cage.
+    other = session.cage(session.lasso(box(2, -8, 4, 0)))
+    carried = session.cage(session.lasso(polygon, boundary_interactions="carry"))
+    added = np.setdiff1d(carried.point_indices, kept.point_indices)
+    assert len(added) > 0 and np.isin(kept.point_indices, carried.point_indices).all()
+    assert not np.intersect1d(carried.point_indices, other.point_indices).size
+    cut_after = cut_interactions(carried.point_indices, scene.offsets, inter.a, inter.i,
+                                 inter.b, inter.j)
+    assert cut_after.sum() < cut_before.sum()
+    # Every added point is a partner's interacting frame or a neighbour of one.
+    ga, gb = scene.offsets[inter.a] + inter.i, scene.offsets[inter.b] + inter.j
+    partners = np.unique(np.concatenate([ga[cut_before], gb[cut_before]]))
+    near = np.unique(np.concatenate([partners - 1, partners, partners + 1]))
+    assert np.isin(added, near).all()
+
+
+def test_set_cage_is_one_undo_step_and_bad_settings_get_one_line(scenes):
+    scene = scenes("zara02")
+    session = EditSession(scene)
+    cage_id = session.lasso(CASES["zara02"][2])
+    before = session.cage(cage_id)
+    points = scene.points.copy()
+    session.set_cage(cage_id, "relax")
+    assert session.cage(cage_id).params["boundary_interactions"] == "relax"
+    session.set_cage(cage_id, "carry")
+    assert len(session.cage(cage_id).point_indices) > len(before.point_indices)
+    session.undo()
+    session.undo()
+    assert records_equal(session.cage(cage_id), before)
+    np.testing.assert_array_equal(scene.points, points)
+    session.redo()
+    assert session.cage(cage_id).params["boundary_interactions"] == "relax"
+    with pytest.raises(CageError, match="boundary_interactions: 'glue' is not one of keep, "
+                                        "relax, carry"):
+        session.set_cage(cage_id, "glue")
+    t = session.convert(cage_id)
+    with pytest.raises(CageError, match="is temporal"):
+        session.set_cage(t, "relax")
+    with pytest.raises(CageError, match="only spatial cages"):
+        session.lasso([[0, 0], [5, 0], [5, 5]], space="temporal", boundary_interactions="keep")
+
+
+def test_a_handle_or_pin_outside_the_cage_is_refused(scenes):
+    scene = scenes("zara01")
+    session = EditSession(scene)
+    cage_id = session.lasso(CASES["zara01"][2])
+    points, cages = scene.points.copy(), list(scene.cages)
+    with pytest.raises(EditError, match=r"pin point \(30, 9.5\) is outside cage 'c1'"):
+        session.drag(cage_id, [{"point": [0, 9.5], "to": [1, 9.5]}], [{"point": [30, 9.5]}])
+    with pytest.raises(EditError, match=r"handle point \(0, 40\) is outside cage 'c1'"):
+        session.drag(cage_id, [{"point": [0, 40], "to": [1, 40]}])
+    np.testing.assert_array_equal(scene.points, points)
+    assert scene.cages == cages
+    assert session.undo() and not session.history.can_undo     # only the lasso
+
+
+def test_script_ops_and_the_file_keep_the_setting(scenes, tmp_path):
+    scene = scenes("zara02")
+    session = EditSession(scene)
+    _, _, polygon, handle, target, _ = CASES["zara02"]
+    report = run_script(session, [
+        {"op": "lasso", "id": "c1", "polygon": polygon, "boundary_interactions": "keep"},
+        {"op": "set_cage", "cage": "c1", "boundary_interactions": "relax"},
+        {"op": "drag", "cage": "c1", "handles": [{"point": list(handle), "to": list(target)}]},
+        {"op": "release", "cage": "c1"}])
+    assert report[-1]["result"]["landing"]["fraction"] >= 0.98
+    path = tmp_path / "relaxed.crowd"
+    save_scene(scene, path)
+    assert load_scene(path).cages[0].params["boundary_interactions"] == "relax"
+    with pytest.raises(ScriptError, match=r"op 1 \(set_cage\): boundary_interactions: 'x'"):
+        run_script(EditSession(scenes("zara02")), [
+            {"op": "lasso", "id": "c1", "polygon": polygon},
+            {"op": "set_cage", "cage": "c1", "boundary_interactions": "x"}])
+    with pytest.raises(ScriptError, match=r"op 0 \(set_cage\): missing field "
+                                          r"'boundary_interactions'"):
+        check_script({"ops": [{"op": "set_cage", "cage": "c1"}]})
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(dx=st.floats(-2.0, 2.0), dy=st.floats(-2.0, 2.0),
+       mode=st.sampled_from(["keep", "relax"]))
+def test_random_drags_never_move_a_pin_nor_leave_the_range(scenes, dx, dy, mode):
+    scene = scenes("zara02")
+    _, _, polygon, handle, _, pins = CASES["zara02"]
+    session = EditSession(scene)
+    cage_id = session.lasso(polygon, boundary_interactions=mode)
+    cage = session.cage(cage_id)
+    target = (handle[0] + dx, handle[1] + dy)
+    gesture, shown = drag_frames(session, cage_id, handle, target, pins, frames=4)
+    for boundary in shown:
+        ratios = edge_ratios(boundary, cage.boundary, polygon_edges(len(boundary)))
+        assert RANGE[0] - 1e-5 <= ratios.min() and ratios.max() <= RANGE[1] + 1e-5
+        for pin in pins:
+            assert np.linalg.norm(point_at(pin, cage.boundary, boundary) - pin) < 1e-6
+    session.apply_drag(gesture, shown[-1])
+    assert session.release(cage_id)["method"] == "unchanged"

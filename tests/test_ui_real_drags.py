@@ -1,0 +1,103 @@
+"""Real mouse drags on real data (issue 18): zara02, a lasso that cuts groups.
+
+The Boundary Interactions menu sets the cage's mode; the points the cut interactions
+hold show while dragging; every preview the view draws is in range and is what the
+release commits; the status bar says where the handle landed and what held it.
+"""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pytestqt")
+
+from PySide6 import QtCore, QtWidgets  # noqa: E402
+
+from conftest import TRAJECTORIES  # noqa: E402
+from crowdcage_app.scene.importers import import_trajectories  # noqa: E402
+from crowdcage_app.solve.snapback import edge_ratios, polygon_edges  # noqa: E402
+from test_ui_editor import Key, key, lasso, messages, rect, settle, show_window  # noqa: E402,F401
+from test_ui_widgets import click, move, press, release, to_pixel  # noqa: E402
+
+
+@pytest.fixture
+def zara02(qtbot, tmp_path, messages):  # noqa: F811 - the fixture imported above
+    scene = import_trajectories(TRAJECTORIES / "ucy_zara02" / "obsmat.txt").scene
+    win = show_window(qtbot, scene, None, tmp_path / "state")
+    yield win
+    messages["answer"]["value"] = QtWidgets.QMessageBox.StandardButton.Discard
+    win.close()
+
+
+def boundary_menu(window):
+    cage = next(a.menu() for a in window.menuBar().actions() if a.text() == "&Cage")
+    sub = next(a.menu() for a in cage.actions()
+               if a.menu() is not None and a.text() == "&Boundary Interactions")
+    return {a.text(): a for a in sub.actions()}
+
+
+def drag_from(window, qtbot, start_xy, end_xy, while_held=None, steps=10):
+    """Press at ``start_xy`` (data), move in steps to ``end_xy``, release;
+    ``while_held()`` runs before the release."""
+    view = window.spatial
+    start, end = to_pixel(view, *start_xy), to_pixel(view, *end_xy)
+    move(view, start, buttons=QtCore.Qt.MouseButton.NoButton)
+    press(view, start)
+    for k in range(1, steps + 1):
+        move(view, start + (end - start) * (k / steps))
+        if window.drags.active:     # past the drag threshold: wait for the set-up
+            qtbot.waitUntil(lambda: window.drags.start is not None, timeout=30_000)
+        qtbot.wait(15)
+    if while_held is not None:
+        while_held()
+    release(view, end)
+    settle(window, qtbot)
+
+
+def test_keep_shows_what_holds_the_crowd_and_relax_lets_it_go(zara02, qtbot):
+    window = zara02
+    scene = window.scene_data
+    previews = []
+    window.solver.solved.connect(
+        lambda r: previews.append(r.boundary.copy()) if r.kind == "drag" else None)
+    messages_seen = []
+    window.editor.message.connect(messages_seen.append)
+    cage_id = lasso(window, qtbot, rect(-6, -8, 2, 0))
+    cage = scene.cages[0]
+    menu = boundary_menu(window)
+    assert menu["&Keep (Pin the Inside Side)"].isChecked()
+
+    # The issue's handle: a point handle (Pin tool click) at (-2, -4), dragged to (-1, -3).
+    key(window, Key.Key_P)
+    click(window.spatial, to_pixel(window.spatial, -2.0, -4.0))
+    key(window, Key.Key_V)
+    held_seen = []
+    drag_from(window, qtbot, (-2.0, -4.0), (-1.0, -3.0),
+              while_held=lambda: held_seen.append(len(window.spatial.held.data)))
+    assert held_seen[0] > 50                      # the relative constraints' points
+    assert len(window.spatial.held.data) == 0     # gone once the drag is over
+    assert previews, "no preview was drawn"
+    for boundary in previews:
+        ratios = edge_ratios(boundary, cage.boundary, polygon_edges(len(boundary)))
+        assert 0.5 - 1e-5 <= ratios.min() and ratios.max() <= 2.0 + 1e-5
+    # The release committed the last preview drawn.
+    np.testing.assert_array_equal(scene.cages[0].current_boundary, previews[-1])
+    held_message = messages_seen[-1]
+    assert held_message.startswith("drag: held at")
+    assert "points of interactions cut by the cage hold it" in held_message
+
+    # Undo the drag; Cage > Boundary Interactions > Relax (one undo step); the same drag lands.
+    window.editor.undo()
+    menu["&Relax"].trigger()
+    settle(window, qtbot)
+    assert scene.cages[0].params["boundary_interactions"] == "relax"
+    assert boundary_menu(window)["&Relax"].isChecked()
+    previews.clear()
+    handle = window.editor.layers["spatial"].items[cage_id].interior_points[0]
+    drag_from(window, qtbot, handle, handle + (1.0, 1.0))
+    assert messages_seen[-1].startswith("drag: landed")
+    assert "interactions relaxed" in messages_seen[-1]
+    np.testing.assert_array_equal(scene.cages[0].current_boundary, previews[-1])
+    assert window.session.history.labels() == ["lasso", "set cage", "drag"]
+    window.editor.undo()
+    window.editor.undo()
+    assert scene.cages[0].params["boundary_interactions"] == "keep"
