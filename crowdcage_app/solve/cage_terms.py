@@ -293,8 +293,7 @@ def cut_interactions(point_indices: np.ndarray, path_offsets: np.ndarray, a: np.
     -------
     (K,) bool
     """
-    inside = np.zeros(int(path_offsets[-1]), dtype=bool)
-    inside[point_indices] = True
+    inside = _inside(point_indices, path_offsets)
     return inside[path_offsets[a] + i] != inside[path_offsets[b] + j]
 
 
@@ -350,12 +349,8 @@ def relative_constraint_pins(point_indices: np.ndarray, path_offsets: np.ndarray
         cage.  Pin them with :func:`enclosed_points` maps and their rest positions as
         targets.
     """
-    inside = np.zeros(int(path_offsets[-1]), dtype=bool)
-    inside[point_indices] = True
-    ga, gb = path_offsets[a] + i, path_offsets[b] + j
-    cut = inside[ga] != inside[gb]
-    g = np.where(inside[ga], ga, gb)[cut]
-    owner = np.where(inside[ga], a, b)[cut]
+    inside = _inside(point_indices, path_offsets)
+    g, owner = _cut_side(inside, path_offsets, a, i, b, j, inner=True)
     return _with_neighbours(g, owner, path_offsets, inside)
 
 
@@ -380,13 +375,26 @@ def carried_points(point_indices: np.ndarray, path_offsets: np.ndarray, a: np.nd
     (q,) int64
         Global point indices outside the cage, ascending.
     """
+    inside = _inside(point_indices, path_offsets)
+    g, owner = _cut_side(inside, path_offsets, a, i, b, j, inner=False)
+    return _with_neighbours(g, owner, path_offsets, free & ~inside)
+
+
+def _inside(point_indices: np.ndarray, path_offsets: np.ndarray) -> np.ndarray:
+    """``(P,)`` bool: the points of a cage."""
     inside = np.zeros(int(path_offsets[-1]), dtype=bool)
     inside[point_indices] = True
+    return inside
+
+
+def _cut_side(inside: np.ndarray, path_offsets: np.ndarray, a: np.ndarray, i: np.ndarray,
+              b: np.ndarray, j: np.ndarray, inner: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Of each interaction the boundary cuts, the inside (``inner``) or outside side:
+    its global point index and its character."""
     ga, gb = path_offsets[a] + i, path_offsets[b] + j
     cut = inside[ga] != inside[gb]
-    g = np.where(inside[ga], gb, ga)[cut]
-    owner = np.where(inside[ga], b, a)[cut]
-    return _with_neighbours(g, owner, path_offsets, free & ~inside)
+    a_side = inside[ga] == inner
+    return np.where(a_side, ga, gb)[cut], np.where(a_side, a, b)[cut]
 
 
 def _with_neighbours(g: np.ndarray, owner: np.ndarray, path_offsets: np.ndarray,
