@@ -253,3 +253,41 @@ def test_random_drags_never_move_a_pin_nor_leave_the_range(scenes, dx, dy, mode)
             assert np.linalg.norm(point_at(pin, cage.boundary, boundary) - pin) < 1e-6
     session.apply_drag(gesture, shown[-1])
     assert session.release(cage_id)["method"] == "unchanged"
+
+
+def test_figures_of_the_readme(scenes):
+    """The README's table (``pytest tests/test_real_drags.py -k figures -s``).
+
+    For each case and mode, with the pins and with the handle alone: points in the
+    cage, interactions cut, relative-constraint points, how far the handle got, what
+    held it, the largest move of an enclosed point over the handle's, and the edge
+    ratio range over every frame.
+    """
+    rows = []
+    for name, (_, _, polygon, handle, target, pins) in CASES.items():
+        for with_pins in (True, False):
+            for mode in ("keep", "relax", "carry"):
+                session = EditSession(scenes(name))
+                cage_id = session.lasso(polygon, boundary_interactions=mode)
+                cage = session.cage(cage_id)
+                gesture, shown = drag_frames(session, cage_id, handle, target,
+                                             pins if with_pins else [])
+                amplification, low, high = 0.0, 1.0, 1.0
+                for boundary in shown:
+                    moved = np.linalg.norm(point_at(handle, cage.boundary, boundary) - handle)
+                    step = np.hypot(*(gesture.values(boundary) - gesture.values_now).T).max()
+                    amplification = max(amplification, step / moved if moved > 0 else 0.0)
+                    ratios = edge_ratios(boundary, cage.boundary, polygon_edges(len(boundary)))
+                    low, high = min(low, ratios.min()), max(high, ratios.max())
+                session.apply_drag(gesture, shown[-1])
+                landing = session.release(cage_id)["landing"]
+                assert amplification <= 1.5 + 1e-6 and 0.5 - 1e-5 <= low and high <= 2 + 1e-5
+                rows.append(f"| {name} | {'2 pins' if with_pins else 'none'} | {mode} | "
+                            f"{len(cage.point_indices)} | {len(gesture.cut)} | "
+                            f"{len(gesture.held_by)} | {landing['fraction']:.0%} | "
+                            f"{landing['limit'] or '-'} | {amplification:.2f} | "
+                            f"{low:.2f}-{high:.2f} |")
+    print("\n| data | pins | mode | points | cut | held | handle got | held by | "
+          "max point / handle | edge ratios |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("\n".join(rows))
