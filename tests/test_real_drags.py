@@ -3,7 +3,8 @@
 zara01, zara02 and students003 with their groups, for each of ``keep``, ``relax`` and
 ``carry``.  The zara02 case is the issue's own: a lasso over [-6, 2] x [-8, 0], a point
 handle at (-2, -4) dragged to (-1, -3), pins at (-5, -4) and (1, -4).  Every drag frame
-must keep the boundary edges and every enclosed path segment in the ratio range, move
+must keep the boundary edges and every enclosed path segment in the ratio range (a
+shuffling step counts as a quarter of the median step), move
 no enclosed point more than 1.5 times the handle, and be what the release keeps.
 """
 
@@ -98,7 +99,9 @@ def test_every_frame_is_bounded_and_the_release_keeps_the_last(scenes, name, mod
         ratios = edge_ratios(boundary, cage.boundary, polygon_edges(len(boundary)))
         assert RANGE[0] - 1e-5 <= ratios.min() and ratios.max() <= RANGE[1] + 1e-5
         values = gesture.values(boundary)
-        stretch = np.hypot(*(values[ib] - values[ia]).T) / rest
+        # Ratios to the length, or for shuffling steps to a quarter of the median step.
+        stretch = 1 + (np.hypot(*(values[ib] - values[ia]).T) - rest) / np.maximum(
+            rest, 0.25 * np.median(rest))
         assert RANGE[0] - 1e-4 <= stretch.min() and stretch.max() <= RANGE[1] + 1e-4
         moved = np.linalg.norm(point_at(handle, cage.boundary, boundary) - handle)
         assert np.hypot(*(values - gesture.values_now).T).max() <= 1.5 * moved + 1e-6

@@ -60,6 +60,8 @@ HARD_SCALE = 1000.0
 MAX_AMPLIFICATION = 1.5
 #: Most enclosed points probed for the amplification bound (an even sample beyond).
 PROBES = 4096
+#: Steps shorter than this times the cage's median step are bounded as if that long.
+SHORT_STEP = 0.25
 #: A handle within this fraction of its drag from the target has landed.
 LANDED = 0.02
 #: Seconds the snapback may take to project one drag frame into range.
@@ -224,17 +226,23 @@ class SpatialGesture:
     def _probe_segments(self, offsets: np.ndarray) -> tuple[AffinePoints, np.ndarray]:
         """Up to ``PROBES`` path segments between consecutive enclosed points (even sample).
 
-        Returns their difference maps and their lengths now; segments of length zero (a
-        walker standing still) have no ratio and are left out.
+        Returns their difference maps and the lengths their ratios are taken to: their
+        lengths now, but at least ``SHORT_STEP`` times the median one.  A walker
+        standing or shuffling takes steps of a few centimetres, which the padding's
+        blend alone can halve (zara02: 2.4 cm steps to 0.4 cm) without any visible
+        change of speed; such steps may change by as many metres as a short step may.
+        Segments of length zero are left out.
         """
         index = self.cage.point_indices
         owner = np.searchsorted(offsets, index, side="right") - 1
         pairs = np.flatnonzero((index[1:] == index[:-1] + 1) & (owner[1:] == owner[:-1]))
         pairs = pairs[::max(1, len(pairs) // PROBES)]
-        rest = np.hypot(*(self.values_now[pairs + 1] - self.values_now[pairs]).T)
-        keep = rest > 0
-        pairs = pairs[keep]
-        return self.enclosed.take(pairs + 1) - self.enclosed.take(pairs), rest[keep]
+        length = np.hypot(*(self.values_now[pairs + 1] - self.values_now[pairs]).T)
+        pairs, length = pairs[length > 0], length[length > 0]
+        self._segment_now = length
+        floor = SHORT_STEP * float(np.median(length)) if len(length) else 0.0
+        return (self.enclosed.take(pairs + 1) - self.enclosed.take(pairs),
+                np.maximum(length, floor))
 
     def _handle_map(self, handle: Handle) -> AffinePoints:
         return AffinePoints(handle_row(handle, self.now, self.cage.id), np.zeros((1, 2)))
@@ -295,7 +303,10 @@ class SpatialGesture:
         """The first bound a boundary ``(m, 2)`` breaks (see :attr:`limit`), or None."""
         if not self._in_range(boundary):
             return "edge ratio"
-        if not self._within(np.hypot(*self._segments(boundary).T) / self._segment_rest):
+        # A segment's length may change by as much as the ratio range allows of the
+        # length its ratio is taken to (its own, or the floor for very short steps).
+        change = (np.hypot(*self._segments(boundary).T) - self._segment_now) / self._segment_rest
+        if not self._within(1.0 + change):
             return "path stretch"
         if self.n_dragged:
             moved = np.hypot(*(self._dragged_points(boundary) - self.dragged_start).T).max()
