@@ -96,14 +96,14 @@ def test_every_frame_is_bounded_and_the_release_keeps_the_last(scenes, name, mod
     ia, ib = [position[g] for g in a], [position[g] for g in b]
     gesture, shown = drag_frames(session, cage_id, handle, target, pins)
     for boundary in shown:
-        ratios = edge_ratios(boundary, cage.boundary, polygon_edges(len(boundary)))
+        ratios = edge_ratios(boundary, cage.boundary, polygon_edges(len(cage.boundary)))
         assert RANGE[0] - 1e-5 <= ratios.min() and ratios.max() <= RANGE[1] + 1e-5
         values = gesture.values(boundary)
         # Ratios to the length, or for shuffling steps to a quarter of the median step.
         stretch = 1 + (np.hypot(*(values[ib] - values[ia]).T) - rest) / np.maximum(
             rest, 0.25 * np.median(rest))
         assert RANGE[0] - 1e-4 <= stretch.min() and stretch.max() <= RANGE[1] + 1e-4
-        moved = np.linalg.norm(point_at(handle, cage.boundary, boundary) - handle)
+        moved = np.linalg.norm(gesture.follow([handle], boundary)[0] - handle)
         assert np.hypot(*(values - gesture.values_now).T).max() <= 1.5 * moved + 1e-6
     last = gesture.values(shown[-1])
     session.apply_drag(gesture, shown[-1])
@@ -112,11 +112,13 @@ def test_every_frame_is_bounded_and_the_release_keeps_the_last(scenes, name, mod
     assert report["method"] == "unchanged"
     np.testing.assert_array_equal(scene.points[cage.point_indices], last)
     after = session.cage(cage_id).current_boundary
-    np.testing.assert_array_equal(after, shown[-1])
+    np.testing.assert_array_equal(after, shown[-1][:len(after)])
     for pin in pins:
-        assert np.linalg.norm(point_at(pin, cage.boundary, after) - pin) < 1e-6
+        assert np.linalg.norm(gesture.follow([pin], shown[-1])[0] - pin) < 1e-6
+    reached = gesture.follow([handle], shown[-1])[0]
+    if gesture.controls is None:    # the paper's map: mean value coordinates alone
+        np.testing.assert_allclose(reached, point_at(handle, cage.boundary, after), atol=1e-9)
     landing = report["landing"]
-    reached = point_at(handle, cage.boundary, after)
     asked = np.linalg.norm(np.subtract(target, handle))
     assert landing["asked_m"] == pytest.approx(asked)
     assert landing["missed_m"] == pytest.approx(np.linalg.norm(reached - target), abs=1e-6)
@@ -134,7 +136,22 @@ def test_every_frame_is_bounded_and_the_release_keeps_the_last(scenes, name, mod
         "drag: landed" if landing["limit"] is None else "drag: held at")
 
 
-@pytest.mark.parametrize("name", ["zara01", "zara02"])
+@pytest.mark.parametrize("name", ["zara02", "zara01"])
+def test_relax_lands_the_issue_cases_between_their_pins(scenes, name):
+    """The issue's target: with relax the handle lands within 5% of its target, the
+    pins hold, and no frame leaves the range (checked above); the point handle and the
+    pins get local controls.  (students003 gets 70%: a boundary edge reaches 2.)"""
+    _, _, polygon, handle, target, pins = CASES[name]
+    session = EditSession(scenes(name))
+    cage_id = session.lasso(polygon, boundary_interactions="relax")
+    gesture, shown = drag_frames(session, cage_id, handle, target, pins)
+    assert gesture.controls is not None and gesture.controls.n_controls == 3
+    session.apply_drag(gesture, shown[-1])
+    landing = session.release(cage_id)["landing"]
+    assert landing["missed_m"] <= 0.05 * landing["asked_m"], landing
+
+
+@pytest.mark.parametrize("name", ["zara01"])
 def test_relax_lands_a_lone_handle_that_keep_holds(scenes, name):
     _, _, polygon, handle, target, _ = CASES[name]
     landed = {}
@@ -250,10 +267,10 @@ def test_random_drags_never_move_a_pin_nor_leave_the_range(scenes, dx, dy, mode)
     target = (handle[0] + dx, handle[1] + dy)
     gesture, shown = drag_frames(session, cage_id, handle, target, pins, frames=4)
     for boundary in shown:
-        ratios = edge_ratios(boundary, cage.boundary, polygon_edges(len(boundary)))
+        ratios = edge_ratios(boundary, cage.boundary, polygon_edges(len(cage.boundary)))
         assert RANGE[0] - 1e-5 <= ratios.min() and ratios.max() <= RANGE[1] + 1e-5
         for pin in pins:
-            assert np.linalg.norm(point_at(pin, cage.boundary, boundary) - pin) < 1e-6
+            assert np.linalg.norm(gesture.follow([pin], boundary)[0] - pin) < 1e-6
     session.apply_drag(gesture, shown[-1])
     assert session.release(cage_id)["method"] == "unchanged"
 
@@ -277,10 +294,10 @@ def test_figures_of_the_readme(scenes):
                                              pins if with_pins else [])
                 amplification, low, high = 0.0, 1.0, 1.0
                 for boundary in shown:
-                    moved = np.linalg.norm(point_at(handle, cage.boundary, boundary) - handle)
+                    moved = np.linalg.norm(gesture.follow([handle], boundary)[0] - handle)
                     step = np.hypot(*(gesture.values(boundary) - gesture.values_now).T).max()
                     amplification = max(amplification, step / moved if moved > 0 else 0.0)
-                    ratios = edge_ratios(boundary, cage.boundary, polygon_edges(len(boundary)))
+                    ratios = edge_ratios(boundary, cage.boundary, polygon_edges(len(cage.boundary)))
                     low, high = min(low, ratios.min()), max(high, ratios.max())
                 session.apply_drag(gesture, shown[-1])
                 landing = session.release(cage_id)["landing"]

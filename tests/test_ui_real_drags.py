@@ -1,4 +1,4 @@
-"""Real mouse drags on real data (issue 18): zara02, a lasso that cuts groups.
+"""Real mouse drags on real data (issue 18): zara01, a lasso that cuts groups.
 
 The Boundary Interactions menu sets the cage's mode; the points the cut interactions
 hold show while dragging; every preview the view draws is in range and is what the
@@ -20,8 +20,8 @@ from test_ui_widgets import click, move, press, release, to_pixel  # noqa: E402
 
 
 @pytest.fixture
-def zara02(qtbot, tmp_path, messages):  # noqa: F811 - the fixture imported above
-    scene = import_trajectories(TRAJECTORIES / "ucy_zara02" / "obsmat.txt").scene
+def zara01(qtbot, tmp_path, messages):  # noqa: F811 - the fixture imported above
+    scene = import_trajectories(TRAJECTORIES / "ucy_zara01" / "obsmat.txt").scene
     win = show_window(qtbot, scene, None, tmp_path / "state")
     yield win
     messages["answer"]["value"] = QtWidgets.QMessageBox.StandardButton.Discard
@@ -53,34 +53,34 @@ def drag_from(window, qtbot, start_xy, end_xy, while_held=None, steps=10):
     settle(window, qtbot)
 
 
-def test_keep_shows_what_holds_the_crowd_and_relax_lets_it_go(zara02, qtbot):
-    window = zara02
+def test_keep_shows_what_holds_the_crowd_and_relax_lets_it_go(zara01, qtbot):
+    window = zara01
     scene = window.scene_data
     previews = []
     window.solver.solved.connect(
-        lambda r: previews.append(r.boundary.copy()) if r.kind == "drag" else None)
+        lambda r: previews.append(r.mesh.copy()) if r.kind == "drag" else None)
     messages_seen = []
     window.editor.message.connect(messages_seen.append)
-    cage_id = lasso(window, qtbot, rect(-6, -8, 2, 0))
+    cage_id = lasso(window, qtbot, rect(-4, 5, 4, 14))
     cage = scene.cages[0]
     menu = boundary_menu(window)
     assert menu["&Keep (Pin the Inside Side)"].isChecked()
 
-    # The issue's handle: a point handle (Pin tool click) at (-2, -4), dragged to (-1, -3).
+    # A point handle (Pin tool click) at (0, 9.5), dragged to (0.5, 10).
     key(window, Key.Key_P)
-    click(window.spatial, to_pixel(window.spatial, -2.0, -4.0))
+    click(window.spatial, to_pixel(window.spatial, 0.0, 9.5))
     key(window, Key.Key_V)
     held_seen = []
-    drag_from(window, qtbot, (-2.0, -4.0), (-1.0, -3.0),
+    drag_from(window, qtbot, (0.0, 9.5), (0.5, 10.0),
               while_held=lambda: held_seen.append(len(window.spatial.held.data)))
     assert held_seen[0] > 50                      # the relative constraints' points
     assert len(window.spatial.held.data) == 0     # gone once the drag is over
     assert previews, "no preview was drawn"
-    for boundary in previews:
-        ratios = edge_ratios(boundary, cage.boundary, polygon_edges(len(boundary)))
+    for mesh in previews:
+        ratios = edge_ratios(mesh, cage.boundary, polygon_edges(len(cage.boundary)))
         assert 0.5 - 1e-5 <= ratios.min() and ratios.max() <= 2.0 + 1e-5
     # The release committed the last preview drawn.
-    np.testing.assert_array_equal(scene.cages[0].current_boundary, previews[-1])
+    np.testing.assert_array_equal(scene.cages[0].current_vertices, previews[-1])
     held_message = messages_seen[-1]
     assert held_message.startswith("drag: held at")
     assert "points of interactions cut by the cage hold it" in held_message
@@ -93,11 +93,30 @@ def test_keep_shows_what_holds_the_crowd_and_relax_lets_it_go(zara02, qtbot):
     assert boundary_menu(window)["&Relax"].isChecked()
     previews.clear()
     handle = window.editor.layers["spatial"].items[cage_id].interior_points[0]
-    drag_from(window, qtbot, handle, handle + (1.0, 1.0))
+    drag_from(window, qtbot, handle, handle + (0.5, 0.5))
     assert messages_seen[-1].startswith("drag: landed")
     assert "interactions relaxed" in messages_seen[-1]
-    np.testing.assert_array_equal(scene.cages[0].current_boundary, previews[-1])
+    np.testing.assert_array_equal(scene.cages[0].current_vertices, previews[-1])
     assert window.session.history.labels() == ["lasso", "set cage", "drag"]
+
+    # With two pins 2 m either side (Pin tool: a click adds a point handle, a second
+    # click on it pins it), the handle and the pins get local controls: it lands, the
+    # pins stay, and the handles are drawn where the drag put them.
+    window.editor.undo()
+    key(window, Key.Key_P)
+    for pin in ((-2.0, 9.5), (2.0, 9.2)):
+        click(window.spatial, to_pixel(window.spatial, *pin))
+        click(window.spatial, to_pixel(window.spatial, *pin))
+    key(window, Key.Key_V)
+    item = window.editor.layers["spatial"].items[cage_id]
+    assert len(item.interior_points) == 3 and list(item.pinned_interior) == [1, 2]
+    pins_before = item.interior_points[1:].copy()
+    handle = item.interior_points[0].copy()
+    drag_from(window, qtbot, handle, handle + (0.5, 0.5))
+    assert messages_seen[-1].startswith("drag: landed"), messages_seen[-1]
+    np.testing.assert_allclose(item.interior_points[0], handle + (0.5, 0.5), atol=0.03)
+    np.testing.assert_allclose(item.interior_points[1:], pins_before, atol=1e-6)
+    np.testing.assert_array_equal(scene.cages[0].current_vertices, previews[-1])
     window.editor.undo()
     window.editor.undo()
     assert scene.cages[0].params["boundary_interactions"] == "keep"

@@ -51,6 +51,7 @@ from ..solve.arap import CageSolver, SolveError, reduced_basis
 from ..solve.cage_terms import (AffinePoints, cut_interactions, interaction_terms,
                                 relative_constraint_pins, rigid_interactions)
 from ..solve.enclosed_update import EnclosedUpdate
+from ..solve.local_controls import LocalControls, rest_positions
 from ..solve.snapback import RATIO_TOL, SnapbackError, edge_ratios, polygon_edges, snapback
 
 #: User handles and pins weigh this many times ``wc`` (eq. 5): hard, to ~1e-7 of a drag.
@@ -174,12 +175,6 @@ class SpatialGesture:
         _check_inside(dragged, "handle", cage.current_boundary, cage.id)
         _check_inside(pinned, "pin", cage.current_boundary, cage.id)
         self.values_now = scene.points[cage.point_indices]
-        self.now = cage.current_boundary.copy()
-        interior = cage.vertices[m:]
-        self.basis = reduced_basis(mean_value_coordinates(interior, cage.boundary)
-                                   if len(interior) else np.zeros((0, m)))
-        self.enclosed = EnclosedUpdate(cage.mvc, cage.padding, self.values_now, self.now)
-        self._edges = polygon_edges(m)
         inter = scene.spatial
         self.mode = cage.params.get("boundary_interactions", "keep")
         self.cut = np.flatnonzero(cut_interactions(cage.point_indices, scene.offsets, inter.a,
@@ -190,12 +185,20 @@ class SpatialGesture:
                                      inter.a, inter.i, inter.b, inter.j)
         self.relaxed = np.flatnonzero(~use)
         a, i, b, j = inter.a[use], inter.i[use], inter.b[use], inter.j[use]
-        motion, distance = interaction_terms(scene.points, scene.offsets, cage.point_indices,
-                                             self.enclosed, a, i, b, j, inter.c[use],
-                                             inter.d[use])
         relative = np.searchsorted(cage.point_indices, relative_constraint_pins(
             cage.point_indices, scene.offsets, a, i, b, j))
         self.held_by = self.values_now[relative]
+        # Local controls where something inside holds the crowd against a point handle.
+        points = [h.point for h in dragged + pinned if h.point is not None]
+        held = bool(pinned) or len(relative) > 0
+        self.controls = self._local_controls(points) if points and held else None
+        self._set_up_unknowns()
+        self.enclosed = EnclosedUpdate(self._point_rows(), cage.padding, self.values_now,
+                                       self.now)
+        self._edges = polygon_edges(m)
+        motion, distance = interaction_terms(scene.points, scene.offsets, cage.point_indices,
+                                             self.enclosed, a, i, b, j, inter.c[use],
+                                             inter.d[use])
         handles = [self._handle_map(h) for h in dragged + pinned]
         self.n_dragged = len(dragged)
         pairs = self.enclosed.take(relative)
@@ -208,7 +211,8 @@ class SpatialGesture:
         handle_weights = np.r_[np.full(len(handles), weights["c"] * HARD_SCALE),
                                np.full(len(relative), weights["c"])]
         try:
-            self.solver = CageSolver(cage.vertices, cage.triangles, self.basis, self.handles,
+            self.solver = CageSolver(self._solver_vertices, self._solver_triangles,
+                                     self._solver_basis, self.handles,
                                      handle_weights=handle_weights, motion=motion,
                                      distance=distance,
                                      wc=weights["c"], wm=weights["m"], wb=weights["b"])
@@ -244,16 +248,80 @@ class SpatialGesture:
         return (self.enclosed.take(pairs + 1) - self.enclosed.take(pairs),
                 np.maximum(length, floor))
 
-    def _handle_map(self, handle: Handle) -> AffinePoints:
-        return AffinePoints(handle_row(handle, self.now, self.cage.id), np.zeros((1, 2)))
+    def _local_controls(self, points: list[tuple[float, float]]) -> LocalControls | None:
+        """Bumps around the point handles' rest positions (None if none gets one)."""
+        cage = self.cage
+        rest = rest_positions(np.array(points), cage.boundary, cage.current_boundary)
+        try:
+            controls = LocalControls(cage.boundary, rest)
+        except ValueError as exc:
+            raise EditError(f"cage {cage.id!r}: {exc}") from None
+        return controls if controls.n_controls else None
 
-    def _dragged_points(self, boundary: np.ndarray) -> np.ndarray:
-        """``(h, 2)`` where the dragged handles are for a boundary ``(m, 2)``."""
-        return self.handles.take(slice(0, self.n_dragged))(boundary)
+    def _set_up_unknowns(self) -> None:
+        """The unknowns now (``self.now``), the mesh's rows over them and the solver's
+        mesh: the boundary (smooth), or the boundary and then the controls."""
+        cage, m = self.cage, len(self.cage.boundary)
+        interior = cage.vertices[m:]
+        if self.controls is None:
+            self.now = cage.current_boundary.copy()
+            self._mesh_rows = reduced_basis(mean_value_coordinates(interior, cage.boundary)
+                                            if len(interior) else np.zeros((0, m)))
+            self._solver_vertices, self._solver_triangles = cage.vertices, cage.triangles
+            self._solver_basis = self._mesh_rows
+            return
+        kept = self.controls.controls[self.controls.kept]
+        k = len(kept)
+        # The controls' positions now: where their rest positions are in the cage now.
+        now = mean_value_coordinates(kept, cage.boundary) @ cage.current_boundary
+        self.now = np.vstack([cage.current_boundary, now])
+        top = np.hstack([np.eye(m), np.zeros((m, k))])
+        inner = self.controls.rows(interior) if len(interior) else np.zeros((0, m + k))
+        self._mesh_rows = np.vstack([top, inner])
+        # The solver's mesh puts the controls (in no triangle) after the boundary, so
+        # that its first m + k vertices are the unknowns.
+        self._solver_vertices = np.vstack([cage.boundary, kept, interior])
+        self._solver_triangles = np.where(cage.triangles >= m, cage.triangles + k,
+                                          cage.triangles)
+        self._solver_basis = np.vstack([top, np.hstack([np.zeros((k, m)), np.eye(k)]), inner])
+
+    def _point_rows(self) -> np.ndarray:
+        """``(k, u)`` rows of the enclosed points' rest positions over the unknowns."""
+        mvc = self.cage.mvc
+        if self.controls is None:
+            return mvc
+        return self.controls.rows(mvc @ self.cage.boundary, mvc)
+
+    def _handle_map(self, handle: Handle) -> AffinePoints:
+        if self.controls is None:
+            return AffinePoints(handle_row(handle, self.now, self.cage.id), np.zeros((1, 2)))
+        m = len(self.cage.boundary)
+        if handle.vertex is not None:
+            row = handle_row(handle, self.now[:m], self.cage.id)
+            return AffinePoints(np.pad(row, ((0, 0), (0, len(self.now) - m))), np.zeros((1, 2)))
+        rest = rest_positions(np.array([handle.point]), self.cage.boundary,
+                              self.cage.current_boundary)
+        return AffinePoints(self.controls.rows(rest), np.zeros((1, 2)))
+
+    def _dragged_points(self, unknowns: np.ndarray) -> np.ndarray:
+        """``(h, 2)`` where the dragged handles are for the unknowns."""
+        return self.handles.take(slice(0, self.n_dragged))(unknowns)
+
+    def follow(self, points: np.ndarray, unknowns: np.ndarray) -> np.ndarray:
+        """Where ``points (p, 2)`` inside the cage now go for the unknowns (a handle, a
+        pin or a point handle the view draws), without the padding blend."""
+        points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        if not len(points):
+            return points.copy()
+        rest = rest_positions(points, self.cage.boundary, self.cage.current_boundary)
+        mvc = mean_value_coordinates(rest, self.cage.boundary)
+        rows = mvc if self.controls is None else self.controls.rows(rest, mvc)
+        return points + rows @ (np.asarray(unknowns, dtype=np.float64) - self.now)
 
     def solve(self, dragged_targets: np.ndarray, iterations: int = 5,
               bounded: bool = True) -> np.ndarray:
-        """Boundary ``(m, 2)`` for dragged handle targets ``(h, 2)``, warm-started.
+        """The unknowns ``(u, 2)`` for dragged handle targets ``(h, 2)``, warm-started:
+        the boundary, then the local controls' positions if there are any.
 
         The frame is the ARAP solve, projected into the edge-ratio range and cut back to
         the amplification bound (see the module docstring); ``limit`` says which bound
@@ -271,17 +339,25 @@ class SpatialGesture:
         if not bounded:
             self.solution, self.limit = result.unknowns, None
             return self.solution
-        candidate, projected = result.unknowns, False
-        if self._project and not self._in_range(candidate):
-            candidate, projected = self._projected(candidate), True
-        self.solution, limit = self._cut_back(self.solution, candidate)
-        self.limit = limit or ("edge ratio" if projected else None)
+        targets = np.asarray(dragged_targets, dtype=np.float64).reshape(-1, 2)
+        frame, self.limit = self._cut_back(self.solution, result.unknowns)
+        if self.limit is not None and self._project and not self._in_range(result.unknowns):
+            # The snapback's projection may get further; it may also land somewhere the
+            # way to it breaks a path bound at once, so the frame that gets closer wins.
+            projected, limit = self._cut_back(self.solution, self._projected(result.unknowns))
+            if self._miss(projected, targets) < self._miss(frame, targets):
+                frame, self.limit = projected, limit or "edge ratio"
+        self.solution = frame
         return self.solution
 
+    def _miss(self, unknowns: np.ndarray, targets: np.ndarray) -> float:
+        """The largest distance of a dragged handle from its target."""
+        return float(np.hypot(*(self._dragged_points(unknowns) - targets).T).max(initial=0.0))
+
     def _within(self, ratios: np.ndarray) -> bool:
-        slack = RATIO_TOL * 10
-        return bool(ratios.min(initial=1.0) >= self.ratio[0] * (1 - slack)
-                    and ratios.max(initial=1.0) <= self.ratio[1] * (1 + slack))
+        # The snapback's own tolerance: a frame it accepts is one the release keeps.
+        return bool(ratios.min(initial=1.0) >= self.ratio[0] * (1 - RATIO_TOL)
+                    and ratios.max(initial=1.0) <= self.ratio[1] * (1 + RATIO_TOL))
 
     def _in_range(self, boundary: np.ndarray) -> bool:
         return self._within(edge_ratios(boundary, self.cage.boundary, self._edges))
@@ -290,7 +366,7 @@ class SpatialGesture:
         """The snapback of a solved boundary, handles at full weight (or it as it is)."""
         H, g, _ = self.solver.quadratic_form()
         try:
-            projected, _ = snapback(H, g, self.cage.boundary, boundary, edges=self._edges,
+            projected, _ = snapback(H, g, self.solver.rest, boundary, edges=self._edges,
                                     tau=self.ratio, time_budget=PROJECTION_BUDGET)
         except SnapbackError:
             # The cut back keeps the frame in range; a projection that failed once in
@@ -346,7 +422,7 @@ class SpatialGesture:
         scale[:self.n_dragged] = dragged_scale
         H, g, _ = self.solver.quadratic_form(scale)
         try:
-            boundary, self.snap_result = snapback(H, g, self.cage.boundary, self.solution,
+            boundary, self.snap_result = snapback(H, g, self.solver.rest, self.solution,
                                                   edges=self._edges, tau=ratio)
         except SnapbackError as exc:
             raise EditError(f"cage {self.cage.id!r}: snapback failed ({exc})") from None
@@ -385,9 +461,13 @@ class SpatialGesture:
         :mod:`crowdcage_app.solve.enclosed_update`)."""
         return self.enclosed(boundary)
 
-    def mesh(self, boundary: np.ndarray) -> np.ndarray:
-        """All mesh vertices ``(n, 2)`` for a boundary ``(m, 2)``."""
-        return self.basis @ boundary
+    def mesh(self, unknowns: np.ndarray) -> np.ndarray:
+        """All mesh vertices ``(n, 2)`` for the unknowns (see :meth:`solve`), moved from
+        the cage's mesh now as the unknowns moved from :attr:`now`."""
+        m = len(self.cage.boundary)
+        mesh = self.cage.current_vertices + self._mesh_rows @ (unknowns - self.now)
+        mesh[:m] = unknowns[:m]        # the boundary is the unknowns, bit for bit
+        return mesh
 
 
 def _check_inside(handles: list[Handle], kind: str, boundary: np.ndarray, cage_id: str) -> None:

@@ -135,6 +135,13 @@ class TemporalGesture:
         gamma = self.cage.padding
         return gamma * (self.cage.mvc @ boundary[:, 0]) + (1.0 - gamma) * self.t_rest
 
+    def follow(self, points: np.ndarray, boundary: np.ndarray) -> np.ndarray:
+        """Where ``points (p, 2)`` (time, row) inside the cage now go for a boundary."""
+        points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        if not len(points):
+            return points.copy()
+        return points + mean_value_coordinates(points, self.now) @ (boundary - self.now)
+
     def mesh(self, boundary: np.ndarray) -> np.ndarray:
         """All mesh vertices ``(n, 2)``: interior times follow the boundary by MVC."""
         mesh = self.cage.current_vertices.copy()

@@ -289,6 +289,11 @@ class CageItem(pg.GraphicsObject):
         return self._interior.copy()
 
     @property
+    def pinned_interior(self) -> np.ndarray:
+        """Indices of the pinned interior point handles."""
+        return np.flatnonzero(self._interior_pinned)
+
+    @property
     def pinned(self) -> np.ndarray:
         """Indices of the pinned boundary vertices."""
         return np.flatnonzero(self._pinned)

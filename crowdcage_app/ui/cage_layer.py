@@ -135,16 +135,31 @@ class CageLayer(QtCore.QObject):
             ratios = quality.edge_ratios(dataclasses.replace(cage, deformed=boundary))
             item.set_edge_ratios(ratios, *problem_range(*self.quality_range))
 
-    def preview(self, cage_id: str, boundary: np.ndarray) -> None:
-        """Draw a cage at a solved boundary ``(m, 2)`` that is not in the scene yet.
+    def preview(self, cage_id: str, mesh: np.ndarray, points: dict[int, np.ndarray]) -> None:
+        """Draw a cage at a solved mesh ``(n, 2)`` that is not in the scene yet.
 
-        One redraw of the item per frame: pins cannot change during a drag.
+        ``points``: interior handle index -> where the solve put it (the gesture's
+        point handles); the others follow the boundary by their coordinates.  One
+        redraw of the item per frame: pins cannot change during a drag.
         """
         item, state = self.items[cage_id], self.handles[cage_id]
-        item.set_deformed(boundary, interior=state.interior_points(boundary), moving=True)
+        interior = state.interior_points(mesh[:len(item.cage.boundary)])
+        for j, position in points.items():
+            interior[j] = position
+        item.set_deformed(mesh, interior=interior, moving=True)
         if self.quality_range is not None:
-            ratios = quality.edge_ratios(dataclasses.replace(item.cage, deformed=boundary))
+            ratios = quality.edge_ratios(dataclasses.replace(item.cage, deformed=mesh))
             item.set_edge_ratios(ratios, *problem_range(*self.quality_range))
+
+    def place_interior(self, cage_id: str, points: dict[int, np.ndarray],
+                       boundary: np.ndarray) -> None:
+        """Keep interior handles where a committed drag put them, for the cage's new
+        ``boundary (m, 2)`` (a local deformation moves them off the boundary's map)."""
+        state = self.handles[cage_id]
+        for j, position in points.items():
+            state.interior[j] = mean_value_coordinates(np.asarray(position).reshape(1, 2),
+                                                       boundary)[0]
+        self.show_handles(cage_id, boundary)
 
     def restore(self, cage_id: str) -> None:
         """Draw a cage as the scene has it again (a preview was dropped)."""
@@ -173,6 +188,13 @@ class CageLayer(QtCore.QObject):
         state.interior = np.vstack([state.interior.reshape(-1, len(boundary)), weights])
         state.interior_pinned.append(False)
         self.show_handles(cage_id)
+
+    def point_handles(self, cage_id: str, dragged: Handle) -> list[int]:
+        """Interior handle indices in the order :meth:`handle_specs` lists point handles."""
+        state = self.handles[cage_id]
+        first = [dragged.index] if dragged.kind == INTERIOR else []
+        return first + [j for j, p in enumerate(state.interior_pinned)
+                        if p and not (dragged.kind == INTERIOR and j == dragged.index)]
 
     def handle_specs(self, cage_id: str, dragged: Handle, to: tuple[float, float]
                      ) -> tuple[list[dict], list[dict]]:

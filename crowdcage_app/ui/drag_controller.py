@@ -53,6 +53,7 @@ class DragController(QtCore.QObject):
         self.cage_id: str | None = None
         self.start: np.ndarray | None = None   # the dragged handles' start (from the worker)
         self._committed: tuple[int, str] | None = None   # a script's drag awaiting release
+        self._interior: list[int] = []   # interior handles of a mouse gesture, in spec order
         self._shown = 0
         self._shown_request = 0
         self.last_request = 0
@@ -89,6 +90,7 @@ class DragController(QtCore.QObject):
         self.cage_id = cage_id
         self.start = None
         self._committed = None
+        self._interior = []
         self._shown = self._requests = 0
         self.gesture = self.solver.begin(self.editor.session, cage_id, handles, pins)
         # A temporal drag's moved times show in the tracks once committed; an unknown
@@ -158,7 +160,8 @@ class DragController(QtCore.QObject):
         layer = self._layer(cage_id)
         handles, pins = layer.handle_specs(cage_id, handle,
                                            layer.items[cage_id].handle_position(handle))
-        self.begin(cage_id, handles, pins)
+        if self.begin(cage_id, handles, pins):
+            self._interior = layer.point_handles(cage_id, handle)
 
     def _moved(self, cage_id: str, handle: Handle, pos) -> None:
         if cage_id == self.cage_id:
@@ -188,7 +191,8 @@ class DragController(QtCore.QObject):
                 return                    # older than what is on screen
             self._shown_request = result.request
             start = time.perf_counter()
-            self._layer(self.cage_id).preview(self.cage_id, result.boundary)
+            self._layer(self.cage_id).preview(self.cage_id, result.mesh,
+                                              self._interior_points(result))
             self.editor.spatial.preview_points(result.rows, result.values)
             self._preview_ms = (time.perf_counter() - start) * 1e3
             self.solver.shown()           # the next solve runs while the view paints
@@ -198,9 +202,17 @@ class DragController(QtCore.QObject):
             return
         self._report(result)
         cage_id = self.cage_id
+        if self._interior:
+            self._layer(cage_id).place_interior(
+                cage_id, self._interior_points(result),
+                self.editor.session.cage(cage_id).current_boundary)
         self._end()
         if result.kind == "snap":
             self.released.emit(cage_id)
+
+    def _interior_points(self, result: SolveResult) -> dict:
+        """Interior handle index -> its position in ``result`` (mouse gestures only)."""
+        return dict(zip(self._interior, result.points)) if self._interior else {}
 
     def _failed(self, number: int, message: str) -> None:
         if number == self.gesture:

@@ -51,13 +51,17 @@ class SolveResult:
     kind : {"drag", "commit", "snap"}
         A preview of a move, the drag committed as it is, or the release
         (snapped back and committed).
-    boundary : (m, 2) float64
+    mesh : (n, 2) float64
+        The cage's mesh vertices for the solve (the boundary first).
+    points : (q, 2) float64
+        Where the gesture's point handles and pins are for it, in the order of the
+        handle specs (dragged, then pins).
     rows : (s,) int64
         For a preview, the positions in ``cage.point_indices`` of the enclosed points
         in ``values`` (those the move asked for); empty once committed.
     values : (s, 2) float64
         For a preview of a spatial cage, the exact new positions of those points for
-        ``boundary``; empty once committed (the scene holds them).
+        the solve; empty once committed (the scene holds them).
     timings : dict
         ``solve_ms``, ``update_ms`` and, for a release, ``snapback_ms``.
     info : dict
@@ -68,7 +72,8 @@ class SolveResult:
     gesture: int
     request: int
     kind: str
-    boundary: np.ndarray
+    mesh: np.ndarray
+    points: np.ndarray
     rows: np.ndarray
     values: np.ndarray
     timings: dict[str, float]
@@ -236,6 +241,8 @@ class SolverThread(QtCore.QThread):
         self._session = session
         gesture = session.begin_drag(cage_id, handles, pins)
         self._gesture, self._boundary = gesture, gesture.now.copy()
+        self._points = np.array([h["point"] for h in list(handles) + list(pins) if "point" in h],
+                                dtype=np.float64).reshape(-1, 2)
         self.ready.emit(number, gesture.dragged_start.copy(), gesture.held_by.copy())
 
     def _move(self, number: int, request: int, targets: np.ndarray, rows: np.ndarray) -> None:
@@ -248,8 +255,13 @@ class SolverThread(QtCore.QThread):
         values = self._preview_values(rows)
         with self._cv:
             self._unseen = number == self._gesture_no     # a cancelled gesture's is not drawn
-        self.solved.emit(SolveResult(number, request, "drag", self._boundary, rows, values,
+        self.solved.emit(SolveResult(number, request, "drag",
+                                     *self._shapes(self._gesture, self._boundary), rows, values,
                                      {"solve_ms": self._solve_ms, "update_ms": _ms(start)}))
+
+    def _shapes(self, gesture: Any, unknowns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The mesh and the point handles' positions of a gesture for its unknowns."""
+        return gesture.mesh(unknowns), gesture.follow(self._points, unknowns)
 
     def _preview_values(self, rows: np.ndarray) -> np.ndarray:
         """``(s, 2)`` new positions of the enclosed points ``rows`` for the solved boundary.
@@ -274,6 +286,6 @@ class SolverThread(QtCore.QThread):
         timings["update_ms"] = _ms(start) - info.get("snapback_ms", 0.0)
         if "snapback_ms" in info:
             timings["snapback_ms"] = info["snapback_ms"]
-        boundary = gesture.solution
-        self.solved.emit(SolveResult(number, self._request_no, kind, boundary,
+        self.solved.emit(SolveResult(number, self._request_no, kind,
+                                     *self._shapes(gesture, gesture.solution),
                                      np.zeros(0, dtype=np.int64), np.zeros((0, 2)), timings, info))
