@@ -311,3 +311,72 @@ def test_figures_of_the_readme(scenes):
           "max point / handle | edge ratios |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     print("\n".join(rows))
+
+
+def test_a_cage_outside_a_narrowed_range_still_drags_and_its_release_keeps_the_frame(scenes):
+    """The range narrowed after an edit (the parameters panel): frames keep the range
+    widened to take the cage in, instead of freezing and jumping at release."""
+    session = EditSession(scenes("zara02"))
+    cage_id = session.lasso(CASES["zara02"][2], boundary_interactions="relax")
+    cage = session.cage(cage_id)
+    top, bottom = int(np.argmax(cage.boundary[:, 1])), int(np.argmin(cage.boundary[:, 1]))
+    session.drag(cage_id, [{"vertex": top, "to": (cage.boundary[top] + [0.0, 3.0]).tolist()}],
+                 [{"vertex": bottom}])
+    session.release(cage_id)
+    stretched = edge_ratios(session.cage(cage_id).current_boundary, cage.boundary,
+                            polygon_edges(len(cage.boundary)))
+    assert stretched.max() > 1.3
+    session.params.edge_ratio = (0.8, 1.25)
+    gesture, shown = drag_frames(session, cage_id, (-2.0, -4.0), (-1.5, -3.5), [])
+    assert gesture.ratio[1] == pytest.approx(stretched.max())
+    assert np.abs(shown[-1] - gesture.now).max() > 0.1
+    session.apply_drag(gesture, shown[-1])
+    report = session.release(cage_id)
+    assert report["method"] == "unchanged"
+    np.testing.assert_array_equal(session.cage(cage_id).current_boundary,
+                                  shown[-1][:len(cage.boundary)])
+
+
+def test_set_cage_to_what_it_is_is_no_step_and_nonsense_is_refused(scenes):
+    scene = scenes("zara02")
+    session = EditSession(scene)
+    cage_id = session.lasso(CASES["zara02"][2])
+    order = [c.id for c in scene.cages]
+    session.set_cage(cage_id, "keep")
+    assert session.history.labels() == ["lasso"]
+    for bad in (None, "Relax", 3):
+        with pytest.raises(CageError, match="boundary_interactions: .* is not one of"):
+            session.set_cage(cage_id, bad)
+    session.lasso(box(3, -8, 5, 0))
+    session.set_cage(cage_id, "relax")
+    assert [c.id for c in scene.cages] == order + ["c2"]   # in place: same colour
+    report = None
+    session.drag(cage_id, [{"point": [-2.0, -4.0], "to": [-1.0, -3.0]}])
+    report = session.release(cage_id)
+    # Only interactions with a side in the cage are counted as relaxed.
+    inter = scene.spatial
+    inside = np.zeros(scene.n_points, dtype=bool)
+    inside[session.cage(cage_id).point_indices] = True
+    touching = inside[scene.offsets[inter.a] + inter.i] | inside[scene.offsets[inter.b] + inter.j]
+    assert 0 < report["relaxed_interactions"] <= touching.sum() < len(inter)
+
+
+def test_a_file_with_an_unknown_setting_is_refused_in_one_line(scenes, tmp_path):
+    import zipfile
+
+    from crowdcage_app.scene.model import SceneError
+
+    session = EditSession(scenes("zara02"))
+    session.lasso(CASES["zara02"][2])
+    good, bad = tmp_path / "good.crowd", tmp_path / "bad.crowd"
+    save_scene(session.scene, good)
+    with zipfile.ZipFile(good) as src, zipfile.ZipFile(bad, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "manifest.json":
+                data = data.replace(b'"boundary_interactions": "keep"',
+                                    b'"boundary_interactions": "glue"')
+            dst.writestr(item, data)
+    with pytest.raises(SceneError, match=r"cage 'c1'.params.boundary_interactions: 'glue' "
+                                         r"is not one of keep, relax, carry"):
+        load_scene(bad)

@@ -120,3 +120,25 @@ def test_keep_shows_what_holds_the_crowd_and_relax_lets_it_go(zara01, qtbot):
     window.editor.undo()
     window.editor.undo()
     assert scene.cages[0].params["boundary_interactions"] == "keep"
+
+
+def test_a_script_with_the_setting_gives_the_headless_result(zara01, qtbot):
+    """``crowdcage SCENE --script``: the lasso field and the set_cage op go through the
+    editor's own tools and give what ``crowdcage edit`` gives."""
+    from crowdcage_app.edit.script import run_script
+    from crowdcage_app.edit.session import EditSession
+    from crowdcage_app.scene.model import records_equal
+    from crowdcage_app.ui.script_runner import apply_script
+
+    ops = [{"op": "lasso", "id": "c1", "polygon": rect(-4, 5, 4, 14),
+            "boundary_interactions": "relax"},
+           {"op": "drag", "cage": "c1", "handles": [{"point": [0, 9.5], "to": [0.5, 10]}]},
+           {"op": "release", "cage": "c1"},
+           {"op": "set_cage", "cage": "c1", "boundary_interactions": "carry"}]
+    window = zara01
+    apply_script(window, {"ops": ops})
+    headless = EditSession(import_trajectories(TRAJECTORIES / "ucy_zara01" / "obsmat.txt").scene)
+    run_script(headless, ops)
+    assert window.scene_data.cages[0].boundary_interactions == "carry"
+    assert records_equal(window.scene_data.cages[0], headless.scene.cages[0])
+    np.testing.assert_array_equal(window.scene_data.points, headless.scene.points)

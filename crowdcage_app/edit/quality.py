@@ -9,7 +9,7 @@ from ..scene.model import Cage, Scene, SpatialInteractions
 from ..solve.snapback import edge_ratios as snapback_edge_ratios
 from ..solve.snapback import polygon_edges
 from ..solve.temporal import interval_ratios
-from ..scene.paths import from_local, tangents
+from ..scene.paths import from_local, tangents_at
 from ..scene.sampling import positions_at
 from ..scene.validate import first_time_reversal
 
@@ -29,18 +29,28 @@ def edge_ratios(cage: Cage) -> np.ndarray:
     return snapback_edge_ratios(now, rest, polygon_edges(len(rest)))
 
 
-def spatial_residuals(points: np.ndarray, offsets: np.ndarray,
-                      inter: SpatialInteractions) -> np.ndarray:
-    """Violation of eq. (1) per spatial interaction, metres: ``(K,)`` float64.
+def spatial_residuals(points: np.ndarray, offsets: np.ndarray, inter: SpatialInteractions,
+                      index: np.ndarray | None = None) -> np.ndarray:
+    """Violation of eq. (1), metres: the larger of its two lines (``c`` seen from ``b``,
+    ``d`` from ``a``).
 
-    The larger of the two lines of eq. (1) (``c`` seen from ``b``, ``d`` from ``a``).
+    Parameters
+    ----------
+    points : (P, 2) float64
+    offsets : (N + 1,) int64
+    inter : SpatialInteractions, K of them
+    index : (q,) int64, optional
+        Only these interactions (default: all).
+
+    Returns
+    -------
+    (q,) float64, or (K,) float64
     """
-    if not len(inter):
-        return np.zeros(0)
-    t = tangents(points, offsets)
-    pa, pb = offsets[inter.a] + inter.i, offsets[inter.b] + inter.j
-    ra = points[pa] - points[pb] - from_local(inter.c, t[pb])
-    rb = points[pb] - points[pa] - from_local(inter.d, t[pa])
+    index = np.arange(len(inter)) if index is None else np.asarray(index, dtype=np.int64)
+    a, i, b, j = inter.a[index], inter.i[index], inter.b[index], inter.j[index]
+    pa, pb = points[offsets[a] + i], points[offsets[b] + j]
+    ra = pa - pb - from_local(inter.c[index], tangents_at(points, offsets, b, j))
+    rb = pb - pa - from_local(inter.d[index], tangents_at(points, offsets, a, i))
     return np.maximum(np.hypot(*ra.T), np.hypot(*rb.T))
 
 
@@ -63,8 +73,8 @@ def changed_interactions(before: np.ndarray, after: np.ndarray, offsets: np.ndar
         A subset of ``index``, ascending.
     """
     index = np.asarray(index, dtype=np.int64)
-    change = np.abs(spatial_residuals(after, offsets, inter)[index]
-                    - spatial_residuals(before, offsets, inter)[index])
+    change = np.abs(spatial_residuals(after, offsets, inter, index)
+                    - spatial_residuals(before, offsets, inter, index))
     return np.sort(index[change > tol])
 
 

@@ -31,7 +31,7 @@ from ..scene.model import Cage, Scene
 from ..solve.cage_terms import carried_points
 from .history import Command, History
 from .quality import changed_interactions
-from .spatial_edit import EditError, Handle, SpatialGesture
+from .spatial_edit import MAX_AMPLIFICATION, EditError, Handle, SpatialGesture
 from .temporal_edit import TemporalGesture
 
 Gesture = SpatialGesture | TemporalGesture
@@ -52,8 +52,8 @@ class EditParams:
     weights: dict[str, float] = field(default_factory=lambda: {"c": 100.0, "m": 20.0, "b": 20.0})
     collision_radius: float = 0.5         # metres
     collision_strategy: str = "auto"      # "auto" (walkers may wait), "spatial", "temporal"
-    boundary_interactions: str = "keep"   # new spatial cages: "keep", "relax" or "carry"
-    max_amplification: float = 1.5        # no point of a drag frame moves more x the handle
+    boundary_interactions: str = Cage.BOUNDARY_INTERACTIONS[0]   # new spatial cages
+    max_amplification: float = MAX_AMPLIFICATION   # no point of a frame moves more x the handle
 
     def cage_params(self, space: str, margin: float | None = None,
                     max_vertices: int | None = None) -> dict[str, Any]:
@@ -295,7 +295,7 @@ class EditSession:
         if space == "spatial":
             params["boundary_interactions"] = (boundary_interactions if boundary_interactions
                                                is not None else self.params.boundary_interactions)
-        elif boundary_interactions is not None:
+        elif space == "temporal" and boundary_interactions is not None:
             raise CageError("boundary_interactions: only spatial cages have it")
         cage = build_cage(cage_id, space, np.asarray(polygon, dtype=np.float64),
                           self.locations(space), offsets=self.scene.offsets,
@@ -305,13 +305,15 @@ class EditSession:
         return self._replacing(revision, "lasso", (), [cage], cage_id)
 
     def set_cage(self, cage_id: str, boundary_interactions: str) -> None:
-        """Change what a spatial cage's drags do with interactions its boundary cuts.
+        """Change what a spatial cage's drags do with interactions at its boundary.
 
-        ``carry`` adds the outside partners' interacting frames to the cage (a rebuilt
-        cage); ``keep`` and ``relax`` change only the setting, so switching away from
-        ``carry`` keeps the frames it added.  One undo step.
+        ``carry`` adds the outside partners' interacting frames to the cage (rebuilt
+        around its points as they are now, which become its rest shape); ``keep`` and
+        ``relax`` change only the setting, so switching away from ``carry`` keeps the
+        frames it added.  One undo step; none when the cage has the setting already.
         """
-        self.commit(self.prepare_set_cage(cage_id, boundary_interactions))
+        if self.cage(cage_id).boundary_interactions != boundary_interactions:
+            self.commit(self.prepare_set_cage(cage_id, boundary_interactions))
 
     def prepare_set_cage(self, cage_id: str, boundary_interactions: str) -> Prepared:
         """:meth:`set_cage`, computed and not applied."""
@@ -320,12 +322,17 @@ class EditSession:
         if cage.space != "spatial":
             raise CageError(f"cage {cage_id!r} is temporal: boundary_interactions is a "
                             f"setting of spatial cages")
+        if boundary_interactions not in Cage.BOUNDARY_INTERACTIONS:
+            raise CageError(f"boundary_interactions: {boundary_interactions!r} is not one of "
+                            f"{', '.join(Cage.BOUNDARY_INTERACTIONS)}")
         params = cage_params("spatial", base=cage.params,
                              boundary_interactions=boundary_interactions)
         changed = dataclasses.replace(cage, params=params)
         if boundary_interactions == "carry":
             changed = self._carrying(changed)
-        return self._replacing(revision, "set cage", (cage_id,), [changed])
+        # In place: the cage keeps its position in the list (and so its colour).
+        after = [changed if c.id == cage_id else c for c in self.scene.cages]
+        return Prepared(ReplaceCages("set cage", self.scene.cages, after), None, revision)
 
     def _carrying(self, cage: Cage) -> Cage:
         """``cage`` rebuilt with the outside partners of the interactions it cuts.
@@ -411,8 +418,10 @@ class EditSession:
         cage = self.cage(cage_id)
         new = self._check_new_id(new_id, free=(cage_id,))
         target = "temporal" if cage.space == "spatial" else "spatial"
-        converted = cage_ops.convert(cage, self.scene, new_id=new,
-                                     **self.params.cage_params(target))
+        params = self.params.cage_params(target)
+        if target == "spatial":
+            params["boundary_interactions"] = self.params.boundary_interactions
+        converted = cage_ops.convert(cage, self.scene, new_id=new, **params)
         return self._replacing(revision, "convert", (cage_id,), [converted], new)
 
     def delete_cage(self, cage_id: str) -> None:
@@ -433,8 +442,8 @@ class EditSession:
         """Start a gesture on a cage: parse handles (script form) and precompute the solve.
 
         Nothing changes until :meth:`apply_drag`.  The GUI's solver thread calls the
-        returned gesture's ``solve`` and ``points`` itself and commits through
-        :meth:`apply_drag` and :meth:`release`.
+        returned gesture's ``solve`` itself and ends the drag through :meth:`finish_drag`,
+        as :meth:`release` does.
         """
         cage = self.cage(cage_id)
         dragged = [Handle.parse(h, dragged=True) for h in handles]
@@ -485,10 +494,6 @@ class EditSession:
         self.apply_drag(gesture, boundary)
         return {"solve_ms": solve_ms, "update_ms": (time.perf_counter() - start) * 1e3}
 
-    def end_drag(self) -> None:
-        """Close the open gesture without a snapback (the editor snaps in its worker)."""
-        self._gesture = None
-
     def release(self, cage_id: str) -> dict[str, Any]:
         """End the drag on a cage: snap back into the edge-ratio range (one undo step)."""
         gesture = self._gesture
@@ -512,7 +517,9 @@ class EditSession:
         self._gesture = None
         start = time.perf_counter()
         spatial = gesture.cage.space == "spatial"
-        boundary = gesture.snapback(self.params.edge_ratio if spatial else self.params.interval_ratio)
+        # A spatial gesture's frames kept its range (the parameters' range, widened to
+        # take in a cage that began the drag outside it): the release keeps the last.
+        boundary = gesture.snapback(gesture.ratio if spatial else self.params.interval_ratio)
         snapback_ms = (time.perf_counter() - start) * 1e3
         self.apply_drag(gesture, boundary, label="drag")
         result = gesture.snap_result

@@ -49,7 +49,8 @@ from ..geometry.mvc import mean_value_coordinates
 from ..scene.model import Cage, Scene, SceneError
 from ..solve.arap import CageSolver, SolveError, reduced_basis
 from ..solve.cage_terms import (AffinePoints, cut_interactions, interaction_terms,
-                                relative_constraint_pins, rigid_interactions)
+                                relative_constraint_pins, rigid_interactions,
+                                touching_interactions)
 from ..solve.enclosed_update import EnclosedUpdate
 from ..solve.local_controls import LocalControls, rest_positions
 from ..solve.snapback import RATIO_TOL, SnapbackError, edge_ratios, polygon_edges, snapback
@@ -65,8 +66,11 @@ PROBES = 4096
 SHORT_STEP = 0.25
 #: A handle within this fraction of its drag from the target has landed.
 LANDED = 0.02
-#: Seconds the snapback may take to project one drag frame into range.
-PROJECTION_BUDGET = 0.03
+#: Iterations the snapback may take to project one drag frame into range: a count, so
+#: that a drag gives the same frames however busy the machine is.
+PROJECTION_ITERATIONS = 300
+#: A safety net only: no projection of a frame takes longer than this.
+PROJECTION_SECONDS = 2.0
 #: Bisection steps of the cut back along the way from the last shown frame.
 _BISECTIONS = 12
 
@@ -168,26 +172,13 @@ class SpatialGesture:
                  max_amplification: float = MAX_AMPLIFICATION) -> None:
         if not dragged and not pinned:
             raise EditError(f"cage {cage.id!r}: a drag needs at least one handle")
-        m = len(cage.boundary)
         self.cage = cage
-        self.ratio = (float(ratio[0]), float(ratio[1]))
         self.max_amplification = float(max_amplification)
         _check_inside(dragged, "handle", cage.current_boundary, cage.id)
         _check_inside(pinned, "pin", cage.current_boundary, cage.id)
         self.values_now = scene.points[cage.point_indices]
-        inter = scene.spatial
-        self.mode = cage.params.get("boundary_interactions", "keep")
-        self.cut = np.flatnonzero(cut_interactions(cage.point_indices, scene.offsets, inter.a,
-                                                   inter.i, inter.b, inter.j))
-        use = np.ones(len(inter), dtype=bool)
-        if self.mode == "relax":
-            use = rigid_interactions(cage.point_indices, cage.padding, scene.offsets,
-                                     inter.a, inter.i, inter.b, inter.j)
-        self.relaxed = np.flatnonzero(~use)
-        a, i, b, j = inter.a[use], inter.i[use], inter.b[use], inter.j[use]
-        relative = np.searchsorted(cage.point_indices, relative_constraint_pins(
-            cage.point_indices, scene.offsets, a, i, b, j))
-        self.held_by = self.values_now[relative]
+        self._edges = polygon_edges(len(cage.boundary))
+        use, relative = self._interactions(scene)
         # Local controls where something inside holds the crowd against a point handle.
         points = [h.point for h in dragged + pinned if h.point is not None]
         held = bool(pinned) or len(relative) > 0
@@ -195,20 +186,12 @@ class SpatialGesture:
         self._set_up_unknowns()
         self.enclosed = EnclosedUpdate(self._point_rows(), cage.padding, self.values_now,
                                        self.now)
-        self._edges = polygon_edges(m)
-        motion, distance = interaction_terms(scene.points, scene.offsets, cage.point_indices,
-                                             self.enclosed, a, i, b, j, inter.c[use],
-                                             inter.d[use])
-        handles = [self._handle_map(h) for h in dragged + pinned]
-        self.n_dragged = len(dragged)
-        pairs = self.enclosed.take(relative)
-        self.handles = AffinePoints(np.vstack([h.rows for h in handles] + [pairs.rows]),
-                                    np.vstack([h.offsets for h in handles] + [pairs.offsets]))
-        self.fixed_targets = np.vstack(
-            [h(self.now) for h in handles[self.n_dragged:]] + [self.values_now[relative]])
-        self.dragged_start = np.array([h(self.now)[0] for h in handles[:self.n_dragged]]
-                                      ).reshape(-1, 2)
-        handle_weights = np.r_[np.full(len(handles), weights["c"] * HARD_SCALE),
+        inter = scene.spatial
+        motion, distance = interaction_terms(
+            scene.points, scene.offsets, cage.point_indices, self.enclosed, inter.a[use],
+            inter.i[use], inter.b[use], inter.j[use], inter.c[use], inter.d[use])
+        self._set_up_handles(dragged, pinned, relative)
+        handle_weights = np.r_[np.full(len(dragged) + len(pinned), weights["c"] * HARD_SCALE),
                                np.full(len(relative), weights["c"])]
         try:
             self.solver = CageSolver(self._solver_vertices, self._solver_triangles,
@@ -218,34 +201,79 @@ class SpatialGesture:
                                      wc=weights["c"], wm=weights["m"], wb=weights["b"])
         except (SolveError, ValueError) as exc:
             raise EditError(f"cage {cage.id!r}: cannot set up the solve ({exc})") from None
-        step = max(1, len(cage.point_indices) // PROBES)
-        self._probes = self.enclosed.take(np.arange(0, len(cage.point_indices), step))
-        self._probes_now = self._probes(self.now)
-        self._segments, self._segment_rest = self._probe_segments(scene.offsets)
+        self._set_up_bounds(scene.offsets, ratio)
         self.solution = self.now.copy()
         self.limit: str | None = None
         self._started = False
         self._project = True
 
-    def _probe_segments(self, offsets: np.ndarray) -> tuple[AffinePoints, np.ndarray]:
+    def _interactions(self, scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+        """Which scene interactions the drag keeps ``(K,)`` bool, and the positions in
+        ``point_indices`` of the relative constraints' points ``(q,)``."""
+        cage, inter = self.cage, scene.spatial
+        self.mode = cage.boundary_interactions
+        index, offsets = cage.point_indices, scene.offsets
+        self.cut = np.flatnonzero(cut_interactions(index, offsets, inter.a, inter.i,
+                                                   inter.b, inter.j))
+        use = np.ones(len(inter), dtype=bool)
+        if self.mode == "relax":
+            use = rigid_interactions(index, cage.padding, offsets, inter.a, inter.i,
+                                     inter.b, inter.j)
+        touching = touching_interactions(index, offsets, inter.a, inter.i, inter.b, inter.j)
+        self.relaxed = np.flatnonzero(~use & touching)
+        relative = np.searchsorted(index, relative_constraint_pins(
+            index, offsets, inter.a[use], inter.i[use], inter.b[use], inter.j[use]))
+        self.held_by = self.values_now[relative]
+        return use, relative
+
+    def _set_up_handles(self, dragged: list[Handle], pinned: list[Handle],
+                        relative: np.ndarray) -> None:
+        """The handle rows (user handles, pins, then the relative constraints' points),
+        the pins' targets and where the dragged handles start."""
+        handles = [self._handle_map(h) for h in dragged + pinned]
+        self.n_dragged = len(dragged)
+        pairs = self.enclosed.take(relative)
+        self.handles = AffinePoints(np.vstack([h.rows for h in handles] + [pairs.rows]),
+                                    np.vstack([h.offsets for h in handles] + [pairs.offsets]))
+        self.fixed_targets = np.vstack(
+            [h(self.now) for h in handles[self.n_dragged:]] + [self.values_now[relative]])
+        self.dragged_start = np.array([h(self.now)[0] for h in handles[:self.n_dragged]]
+                                      ).reshape(-1, 2)
+
+    def _set_up_bounds(self, offsets: np.ndarray, ratio: tuple[float, float]) -> None:
+        """The probes of the amplification and path bounds, and the edge range.
+
+        A cage that begins the drag outside ``ratio`` (the range was narrowed since its
+        last edit) keeps the range widened to take it in: a frame that the release
+        would change is no honest preview, and the drag would be held from the start.
+        """
+        k = len(self.cage.point_indices)
+        self._probes = self.enclosed.take(np.arange(0, k, -(-k // PROBES)))
+        self._probes_now = self._probes(self.now)
+        self._segments, self._segment_now, self._segment_rest = self._probe_segments(offsets)
+        ratios = edge_ratios(self.now, self.cage.boundary, self._edges)
+        self.ratio = (min(float(ratio[0]), float(ratios.min())),
+                      max(float(ratio[1]), float(ratios.max())))
+
+    def _probe_segments(self, offsets: np.ndarray
+                        ) -> tuple[AffinePoints, np.ndarray, np.ndarray]:
         """Up to ``PROBES`` path segments between consecutive enclosed points (even sample).
 
-        Returns their difference maps and the lengths their ratios are taken to: their
-        lengths now, but at least ``SHORT_STEP`` times the median one.  A walker
-        standing or shuffling takes steps of a few centimetres, which the padding's
-        blend alone can halve (zara02: 2.4 cm steps to 0.4 cm) without any visible
-        change of speed; such steps may change by as many metres as a short step may.
-        Segments of length zero are left out.
+        Returns their difference maps, their lengths now and the lengths their ratios
+        are taken to: their own, but at least ``SHORT_STEP`` times the median one.  A
+        walker standing or shuffling takes steps of a few centimetres, which the
+        padding's blend alone can halve (zara02: 2.4 cm steps to 0.4 cm) without any
+        visible change of speed; such steps may change by as many metres as a short
+        step may.  Segments of length zero are left out.
         """
         index = self.cage.point_indices
         owner = np.searchsorted(offsets, index, side="right") - 1
         pairs = np.flatnonzero((index[1:] == index[:-1] + 1) & (owner[1:] == owner[:-1]))
-        pairs = pairs[::max(1, len(pairs) // PROBES)]
+        pairs = pairs[::-(-len(pairs) // PROBES)] if len(pairs) else pairs
         length = np.hypot(*(self.values_now[pairs + 1] - self.values_now[pairs]).T)
         pairs, length = pairs[length > 0], length[length > 0]
-        self._segment_now = length
         floor = SHORT_STEP * float(np.median(length)) if len(length) else 0.0
-        return (self.enclosed.take(pairs + 1) - self.enclosed.take(pairs),
+        return (self.enclosed.take(pairs + 1) - self.enclosed.take(pairs), length,
                 np.maximum(length, floor))
 
     def _local_controls(self, points: list[tuple[float, float]]) -> LocalControls | None:
@@ -293,6 +321,7 @@ class SpatialGesture:
         return self.controls.rows(mvc @ self.cage.boundary, mvc)
 
     def _handle_map(self, handle: Handle) -> AffinePoints:
+        """A handle as one row over the unknowns (a vertex, or a point inside the cage)."""
         if self.controls is None:
             return AffinePoints(handle_row(handle, self.now, self.cage.id), np.zeros((1, 2)))
         m = len(self.cage.boundary)
@@ -355,11 +384,13 @@ class SpatialGesture:
         return float(np.hypot(*(self._dragged_points(unknowns) - targets).T).max(initial=0.0))
 
     def _within(self, ratios: np.ndarray) -> bool:
+        """All ``ratios`` in the gesture's range, to the snapback's tolerance."""
         # The snapback's own tolerance: a frame it accepts is one the release keeps.
         return bool(ratios.min(initial=1.0) >= self.ratio[0] * (1 - RATIO_TOL)
                     and ratios.max(initial=1.0) <= self.ratio[1] * (1 + RATIO_TOL))
 
     def _in_range(self, boundary: np.ndarray) -> bool:
+        """Every boundary edge of the unknowns in range."""
         return self._within(edge_ratios(boundary, self.cage.boundary, self._edges))
 
     def _projected(self, boundary: np.ndarray) -> np.ndarray:
@@ -367,10 +398,11 @@ class SpatialGesture:
         H, g, _ = self.solver.quadratic_form()
         try:
             projected, _ = snapback(H, g, self.solver.rest, boundary, edges=self._edges,
-                                    tau=self.ratio, time_budget=PROJECTION_BUDGET)
+                                    tau=self.ratio, max_iter=PROJECTION_ITERATIONS,
+                                    time_budget=PROJECTION_SECONDS)
         except SnapbackError:
             # The cut back keeps the frame in range; a projection that failed once in
-            # this gesture would spend its budget on every later frame as well.
+            # this gesture would spend its iterations on every later frame as well.
             self._project = False
             return boundary
         return np.asarray(projected, dtype=np.float64)
@@ -431,6 +463,10 @@ class SpatialGesture:
 
     def landing(self, targets: np.ndarray | None = None) -> dict:
         """How far the dragged handles got towards ``targets`` (default: the last solve's).
+
+        Parameters
+        ----------
+        targets : (h, 2) float64, optional
 
         Returns
         -------
@@ -503,7 +539,7 @@ def landing_summary(report: dict) -> str:
         if held["count"]:
             x, y = held["centroid"]
             text += (f"; {held['count']} points of interactions cut by the cage hold it, "
-                     f"around ({x:.1f}, {y:.1f}): Cage > Boundary Interactions > Relax")
+                     f"around ({x:.1f}, {y:.1f}); relax them to let it go")
     if "relaxed_interactions" in report:
         text += (f"; {report['relaxed_interactions']} interactions relaxed, "
                  f"{len(report['relaxed_changed'])} changed")

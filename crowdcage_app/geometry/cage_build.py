@@ -55,17 +55,17 @@ DEFAULT_MAX_VERTICES = 40
 DEFAULT_CONCAVITY = 0.3
 TEMPORAL_MARGIN = 0.5
 DEFAULT_SCALE = (1.0, 1.0)
-#: What a spatial cage's drags do with interactions that have one side outside it:
-#: ``keep`` them (the paper's relative constraints pin the inside side), ``relax`` them
-#: (the drag ignores them; they stay in the scene), or ``carry`` the outside partner's
+#: What a spatial cage's drags do with interactions at its boundary: ``keep`` them
+#: (the paper's relative constraints pin the inside side), ``relax`` them (the drag
+#: ignores them; they stay in the scene), or ``carry`` the outside partner's
 #: interacting frames into the cage when it is made, so that groups move together.
-BOUNDARY_INTERACTIONS = ("keep", "relax", "carry")
+BOUNDARY_INTERACTIONS = Cage.BOUNDARY_INTERACTIONS
 
 #: Build parameters a cage gets in each space when the caller names none.
 SPACE_DEFAULTS: dict[str, dict[str, Any]] = {
     "spatial": {"margin": DEFAULT_MARGIN, "max_vertices": DEFAULT_MAX_VERTICES,
                 "concavity": DEFAULT_CONCAVITY, "scale": list(DEFAULT_SCALE),
-                "padding_depth": None, "boundary_interactions": "keep"},
+                "padding_depth": None, "boundary_interactions": BOUNDARY_INTERACTIONS[0]},
     "temporal": {"margin": TEMPORAL_MARGIN, "max_vertices": DEFAULT_MAX_VERTICES,
                  "concavity": DEFAULT_CONCAVITY, "scale": list(DEFAULT_SCALE),
                  "padding_depth": None},

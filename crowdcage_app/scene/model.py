@@ -193,6 +193,14 @@ class Cage:
         "deformed": ("float64", (2,)),
     }
     SPACES: ClassVar[tuple[str, ...]] = ("spatial", "temporal")
+    #: What a spatial cage's drags do with interactions at its boundary (``params``);
+    #: the first is the default (see :mod:`crowdcage_app.edit.spatial_edit`).
+    BOUNDARY_INTERACTIONS: ClassVar[tuple[str, ...]] = ("keep", "relax", "carry")
+
+    @property
+    def boundary_interactions(self) -> str:
+        """The spatial cage's setting in ``params`` (files from before it: the default)."""
+        return self.params.get("boundary_interactions", self.BOUNDARY_INTERACTIONS[0])
 
     @property
     def current_vertices(self) -> np.ndarray:

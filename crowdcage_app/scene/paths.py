@@ -44,6 +44,28 @@ def tangents(points: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     return t
 
 
+def tangents_at(points: np.ndarray, offsets: np.ndarray, character: np.ndarray,
+                frame: np.ndarray) -> np.ndarray:
+    """:func:`tangents` of some path points only.
+
+    Parameters
+    ----------
+    points : (P, 2) float64
+    offsets : (N + 1,) int64
+    character, frame : (K,) int64
+
+    Returns
+    -------
+    (K, 2) float64
+    """
+    start, end = offsets[character], offsets[character + 1] - 1
+    g = start + frame
+    t = points[np.minimum(g + 1, end)] - points[np.maximum(g - 1, start)]
+    one_sided = (g == start) != (g == end)
+    t[one_sided] *= 2.0
+    return t
+
+
 def normals(points: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """``R`` times :func:`tangents`: ``(P, 2)`` float64."""
     return rotate90(tangents(points, offsets))

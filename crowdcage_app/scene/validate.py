@@ -170,6 +170,10 @@ def check_cage(cage: Cage, n_points: int, n_characters: int) -> None:
         raise SceneError(f"{owner}.point_indices: must be ascending rows of the {n_points} points")
     if ((cage.padding < 0) | (cage.padding > 1)).any():
         raise SceneError(f"{owner}.padding: weights must lie in [0, 1]")
+    mode = cage.boundary_interactions
+    if cage.space == "spatial" and mode not in Cage.BOUNDARY_INTERACTIONS:
+        raise SceneError(f"{owner}.params.boundary_interactions: {mode!r} is not one of "
+                         f"{', '.join(Cage.BOUNDARY_INTERACTIONS)}")
     if len(cage.deformed) not in (0, len(cage.vertices)):
         raise SceneError(f"{owner}.deformed: has {len(cage.deformed)} rows for "
                          f"{len(cage.vertices)} mesh vertices")

@@ -297,6 +297,17 @@ def cut_interactions(point_indices: np.ndarray, path_offsets: np.ndarray, a: np.
     return inside[path_offsets[a] + i] != inside[path_offsets[b] + j]
 
 
+def touching_interactions(point_indices: np.ndarray, path_offsets: np.ndarray,
+                          a: np.ndarray, i: np.ndarray, b: np.ndarray, j: np.ndarray
+                          ) -> np.ndarray:
+    """Which interactions have at least one side inside the cage: ``(K,)`` bool.
+
+    Parameters as for :func:`cut_interactions`.
+    """
+    inside = _inside(point_indices, path_offsets)
+    return inside[path_offsets[a] + i] | inside[path_offsets[b] + j]
+
+
 def rigid_interactions(point_indices: np.ndarray, padding: np.ndarray,
                        path_offsets: np.ndarray, a: np.ndarray, i: np.ndarray, b: np.ndarray,
                        j: np.ndarray) -> np.ndarray:

@@ -4,8 +4,8 @@ Mouse moves go to the :class:`~.solver_thread.SolverThread` and return at once. 
 result is drawn as a preview (the solved cage and its moved paths, nothing in the
 scene yet) and the solver is told so, which paces its next solve to what the view
 can show; results of a cancelled gesture, or older than the one shown, are dropped.
-On release the worker snaps back and commits through ``session.apply_drag`` (the
-same as ``session.release``), so one drag is one undo step.  Esc cancels: the preview
+On release the worker ends the drag through ``session.finish_drag`` (as
+``session.release`` does), so one drag is one undo step.  Esc cancels: the preview
 goes and the scene was never touched.
 """
 

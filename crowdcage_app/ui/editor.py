@@ -298,12 +298,12 @@ class Editor(QtCore.QObject):
         """The setting of the one selected spatial cage, or that new cages get."""
         cages = [self.session.cage(c) for c in self.selected_cages]
         if len(cages) == 1 and cages[0].space == "spatial":
-            return cages[0].params.get("boundary_interactions", "keep")
+            return cages[0].boundary_interactions
         return self.session.params.boundary_interactions
 
     def set_boundary_interactions(self, mode: str) -> bool:
-        """Set it on the selected spatial cage (one undo step, as a job: ``carry``
-        rebuilds the cage), or for new cages when no spatial cage is selected."""
+        """The menu's setting: on the selected spatial cage, or for new cages when no
+        spatial cage is selected."""
         cages = [c for c in self.selected_cages if self.session.cage(c).space == "spatial"]
         if not cages:
             self.session.params.boundary_interactions = mode
@@ -312,9 +312,17 @@ class Editor(QtCore.QObject):
         if len(cages) > 1:
             self.error.emit("Boundary Interactions",
                             "boundary interactions: select one spatial cage")
-            self.selection_changed.emit()     # the menu shows the setting as it was
             return False
-        cage_id = cages[0]
+        return self.set_cage(cages[0], mode)
+
+    def set_cage(self, cage_id: str, mode: str) -> bool:
+        """What a spatial cage's drags do with interactions at its boundary: one undo
+        step, as a job (``carry`` rebuilds the cage); nothing when it is so already."""
+        cage = self.now("set the cage", lambda: self.session.cage(cage_id))
+        if cage is None:
+            return False
+        if cage.boundary_interactions == mode:
+            return True
         return self.run(f"boundary interactions of {cage_id}",
                         lambda: self.session.prepare_set_cage(cage_id, mode),
                         summary=lambda _: mode)

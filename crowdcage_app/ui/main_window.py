@@ -83,6 +83,9 @@ class MainWindow(QtWidgets.QMainWindow):
         menus = self.actions.build_menus(self.menuBar())
         self.recent_menu = QtWidgets.QMenu("Open &Recent", self)
         menus["&File"].insertMenu(self.actions["save"], self.recent_menu)
+        # The check follows the selection, and is set right whenever the menu opens (an
+        # edit refused or cancelled leaves the setting as it was).
+        menus["&Boundary Interactions"].aboutToShow.connect(self._show_boundary_interactions)
         toolbar = self.addToolBar("Tools")
         toolbar.setObjectName("tools")
         toolbar.setToolButtonStyle(QtCore.Qt.ToolButtonStyle.ToolButtonTextOnly)
@@ -220,6 +223,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self.drags.released.connect(self._released)
         self.editor.selection_changed.connect(self._show_boundary_interactions)
         self.editor.events.history_changed.connect(lambda _: self._show_boundary_interactions())
+        self.editor.error.connect(lambda *_: self._show_boundary_interactions())
+        self._show_boundary_interactions()
         self.params_panel.set_params(self.session.params)
         self.motion.set_session(self.session, self.editor)
         self.editor.set_quality_overlay(self.actions["quality"].isChecked())

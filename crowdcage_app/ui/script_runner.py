@@ -23,6 +23,7 @@ _EDITOR_OPS: dict[str, tuple[str, dict[str, str]]] = {
     "resolve_overlap": ("resolve_overlap", {"cages": "cages", "radius": "radius", "keep": "keep",
                                             "strategy": "strategy"}),
     "convert": ("convert", {"cage": "cage_id", "id": "new_id"}),
+    "set_cage": ("set_cage", {"cage": "cage_id", "boundary_interactions": "mode"}),
     "delete": ("delete", {"cage": "cages"}),
     "undo": ("undo", {}),
     "redo": ("redo", {}),
@@ -72,7 +73,8 @@ def _apply(window, op: dict) -> None:
     editor, name = window.editor, op["op"]
     if name == "lasso":
         options = {key: op[field] for field, key in
-                   (("id", "cage_id"), ("margin", "margin"), ("max_vertices", "max_vertices"))
+                   (("id", "cage_id"), ("margin", "margin"), ("max_vertices", "max_vertices"),
+                    ("boundary_interactions", "boundary_interactions"))
                    if field in op}
         editor.lasso(op.get("space", "spatial"), op["polygon"], **options)
     elif name == "drag":
