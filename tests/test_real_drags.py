@@ -19,7 +19,7 @@ from conftest import TRAJECTORIES
 from crowdcage_app.edit.quality import spatial_residuals
 from crowdcage_app.edit.script import ScriptError, check_script, run_script
 from crowdcage_app.edit.session import EditSession
-from crowdcage_app.edit.spatial_edit import EditError, landing_summary
+from crowdcage_app.edit.spatial_edit import EditError, landing_summary, signed_areas
 from crowdcage_app.geometry.cage_build import CageError
 from crowdcage_app.geometry.mvc import mean_value_coordinates
 from crowdcage_app.scene.fileformat import load_scene, save_scene
@@ -66,6 +66,17 @@ def path_segments(scene, index):
     return index[:-1][pair], index[1:][pair]
 
 
+def triangles_with_points(cage, points):
+    """Mask of the cage's rest triangles holding any of ``points`` (barycentric test)."""
+    v = cage.vertices[cage.triangles]                       # (t, 3, 2)
+    hit = np.zeros(len(v), dtype=bool)
+    for t, (a, b, c) in enumerate(v):
+        m = np.array([b - a, c - a]).T
+        lam = np.linalg.solve(m, (points - a).T)
+        hit[t] = ((lam >= -1e-12).all(axis=0) & (lam.sum(axis=0) <= 1 + 1e-12)).any()
+    return hit
+
+
 def point_at(point, before, after):
     """Where a point inside a cage goes when its boundary goes from ``before`` to ``after``."""
     return (mean_value_coordinates(np.array([point]), before) @ after)[0]
@@ -95,6 +106,7 @@ def test_every_frame_is_bounded_and_the_release_keeps_the_last(scenes, name, mod
     position = {g: k for k, g in enumerate(cage.point_indices)}
     ia, ib = [position[g] for g in a], [position[g] for g in b]
     gesture, shown = drag_frames(session, cage_id, handle, target, pins)
+    with_paths = triangles_with_points(cage, cage.mvc @ cage.boundary)
     for boundary in shown:
         ratios = edge_ratios(boundary, cage.boundary, polygon_edges(len(cage.boundary)))
         assert RANGE[0] - 1e-5 <= ratios.min() and ratios.max() <= RANGE[1] + 1e-5
@@ -105,6 +117,7 @@ def test_every_frame_is_bounded_and_the_release_keeps_the_last(scenes, name, mod
         assert RANGE[0] - 1e-4 <= stretch.min() and stretch.max() <= RANGE[1] + 1e-4
         moved = np.linalg.norm(gesture.follow([handle], boundary)[0] - handle)
         assert np.hypot(*(values - gesture.values_now).T).max() <= 1.5 * moved + 1e-6
+        assert (signed_areas(gesture.mesh(boundary), cage.triangles)[with_paths] > 0).all()
     last = gesture.values(shown[-1])
     session.apply_drag(gesture, shown[-1])
     report = session.release(cage_id)
@@ -380,3 +393,26 @@ def test_a_file_with_an_unknown_setting_is_refused_in_one_line(scenes, tmp_path)
     with pytest.raises(SceneError, match=r"cage 'c1'.params.boundary_interactions: 'glue' "
                                          r"is not one of keep, relax, carry"):
         load_scene(bad)
+
+
+def test_a_handle_dragged_over_a_pin_does_not_fold_the_cage(scenes):
+    """zara01 without its interactions (the issue's case), pins 1.5 m and 3.5 m from the
+    handle: away from the near pin it lands, over it the cage would turn inside out."""
+    from crowdcage_app.scene.model import SpatialInteractions
+
+    results = {}
+    for name, target in (("away", (2.1, 9.5)), ("over", (-2.1, 9.5))):
+        scene = scenes("zara01")
+        scene.spatial = SpatialInteractions()
+        session = EditSession(scene)
+        cage_id = session.lasso(CASES["zara01"][2])
+        cage = session.cage(cage_id)
+        gesture, shown = drag_frames(session, cage_id, (0.0, 9.5), target,
+                                     [(-1.5, 9.5), (0.0, 13.0)])
+        with_paths = triangles_with_points(cage, cage.mvc @ cage.boundary)
+        for frame in shown:
+            assert (signed_areas(gesture.mesh(frame), cage.triangles)[with_paths] > 0).all()
+        session.apply_drag(gesture, shown[-1])
+        results[name] = session.release(cage_id)["landing"]
+    assert results["away"]["fraction"] > 0.98
+    assert results["over"]["limit"] == "fold" and results["over"]["fraction"] < 0.9

@@ -62,6 +62,8 @@ HARD_SCALE = 1000.0
 MAX_AMPLIFICATION = 1.5
 #: Most enclosed points probed for the amplification bound (an even sample beyond).
 PROBES = 4096
+#: Most enclosed points whose triangles the fold bound watches (an even sample beyond).
+FOLD_PROBES = 50000
 #: Steps shorter than this times the cage's median step are bounded as if that long.
 SHORT_STEP = 0.25
 #: A handle within this fraction of its drag from the target has landed.
@@ -161,8 +163,9 @@ class SpatialGesture:
     held_by : (s, 2) float64
         Where the relative constraints hold the crowd (``keep`` / ``carry``), for the view.
     limit : str or None
-        What held the last frame back: ``"edge ratio"`` (a boundary edge),
-        ``"path stretch"`` (a path segment), ``"amplification"`` or None.
+        What held the last frame back: ``"edge ratio"`` (a boundary edge), ``"fold"``
+        (a mesh triangle or a path segment would turn over), ``"path stretch"`` (a path
+        segment's length), ``"amplification"`` or None.
     """
 
     field = "points"
@@ -251,6 +254,17 @@ class SpatialGesture:
         self._probes = self.enclosed.take(np.arange(0, k, -(-k // PROBES)))
         self._probes_now = self._probes(self.now)
         self._segments, self._segment_now, self._segment_rest = self._probe_segments(offsets)
+        self._segment_vectors = self._segments(self.now)
+        # Folds count where paths run: triangles holding an enclosed point at rest (the
+        # mean value coordinates squash empty corners of a concave cage, harmlessly),
+        # and not folded before the drag (an old file).
+        cage = self.cage
+        rest = cage.mvc[::-(-k // FOLD_PROBES)] @ cage.boundary if k else np.zeros((0, 2))
+        triangles = shapely.polygons(cage.vertices[cage.triangles])
+        _, hit = shapely.STRtree(triangles).query(shapely.points(rest), predicate="intersects")
+        self._unfolded = np.zeros(len(cage.triangles), dtype=bool)
+        self._unfolded[hit] = True
+        self._unfolded &= signed_areas(cage.current_vertices, cage.triangles) > 0
         ratios = edge_ratios(self.now, self.cage.boundary, self._edges)
         self.ratio = (min(float(ratio[0]), float(ratios.min())),
                       max(float(ratio[1]), float(ratios.max())))
@@ -411,9 +425,16 @@ class SpatialGesture:
         """The first bound a boundary ``(m, 2)`` breaks (see :attr:`limit`), or None."""
         if not self._in_range(boundary):
             return "edge ratio"
+        # Lengths alone miss a cage turned inside out: a triangle with paths in it that
+        # flips, or a path segment that turns back, is a fold.
+        if (signed_areas(self.mesh(boundary), self.cage.triangles)[self._unfolded] <= 0).any():
+            return "fold"
+        segments = self._segments(boundary)
+        if (np.einsum("ij,ij->i", segments, self._segment_vectors) <= 0).any():
+            return "fold"
         # A segment's length may change by as much as the ratio range allows of the
         # length its ratio is taken to (its own, or the floor for very short steps).
-        change = (np.hypot(*self._segments(boundary).T) - self._segment_now) / self._segment_rest
+        change = (np.hypot(*segments.T) - self._segment_now) / self._segment_rest
         if not self._within(1.0 + change):
             return "path stretch"
         if self.n_dragged:
@@ -506,6 +527,14 @@ class SpatialGesture:
         return mesh
 
 
+def signed_areas(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Signed areas ``(t,)`` of triangles ``(t, 3)`` over ``vertices (n, 2)``
+    (positive counter-clockwise)."""
+    a, b, c = vertices[triangles[:, 0]], vertices[triangles[:, 1]], vertices[triangles[:, 2]]
+    return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1])
+                  - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1]))
+
+
 def _check_inside(handles: list[Handle], kind: str, boundary: np.ndarray, cage_id: str) -> None:
     """Refuse a point handle or pin outside the cage as it is now (one line)."""
     points = [h.point for h in handles if h.point is not None]
@@ -522,6 +551,7 @@ def _check_inside(handles: list[Handle], kind: str, boundary: np.ndarray, cage_i
 
 
 _LIMITS = {"edge ratio": "a cage edge at its ratio limit",
+           "fold": "the cage would fold over",
            "path stretch": "a path stretched to the ratio limit",
            "amplification": "points would outrun the handle"}
 
