@@ -416,3 +416,23 @@ def test_a_handle_dragged_over_a_pin_does_not_fold_the_cage(scenes):
         results[name] = session.release(cage_id)["landing"]
     assert results["away"]["fraction"] > 0.98
     assert results["over"]["limit"] == "fold" and results["over"]["fraction"] < 0.9
+
+
+def test_an_undo_step_does_not_keep_its_gesture(scenes):
+    """The history holds the values a drag changed, not its solver and update matrix."""
+    import gc
+    import weakref
+
+    session = EditSession(scenes("zara02"))
+    cage_id = session.lasso(CASES["zara02"][2], boundary_interactions="relax")
+    gesture, shown = drag_frames(session, cage_id, (-2.0, -4.0), (-1.0, -3.0), [])
+    alive = weakref.ref(gesture)
+    session.apply_drag(gesture, shown[-1])
+    session.release(cage_id)
+    moved = session.scene.points.copy()
+    del gesture, shown
+    gc.collect()
+    assert alive() is None
+    session.undo()
+    session.redo()
+    np.testing.assert_array_equal(session.scene.points, moved)

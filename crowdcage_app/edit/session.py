@@ -129,9 +129,12 @@ class MoveCagePoints(Command):
 
     The commands of one gesture (its drag frames and the release) merge into one undo
     step: the first keeps the values from before the gesture, the last the values after.
+    A command knows its gesture by number only: holding the gesture itself would keep
+    its solver and update matrix (hundreds of MB on a big crowd) for as long as the
+    step is in the history.
     """
 
-    def __init__(self, label: str, gesture: object, field_name: str, indices: np.ndarray,
+    def __init__(self, label: str, gesture: int, field_name: str, indices: np.ndarray,
                  before: np.ndarray, after: np.ndarray, cage_before: Cage, cage_after: Cage) -> None:
         self.label, self.gesture, self.field_name, self.indices = label, gesture, field_name, indices
         self.before, self.after = before, after
@@ -149,7 +152,7 @@ class MoveCagePoints(Command):
         self._set(scene, self.before, self.cage_before)
 
     def merge(self, later: Command) -> bool:
-        if not (isinstance(later, MoveCagePoints) and later.gesture is self.gesture):
+        if not (isinstance(later, MoveCagePoints) and later.gesture == self.gesture):
             return False
         self.after, self.cage_after, self.label = later.after, later.cage_after, later.label
         return True
@@ -472,7 +475,7 @@ class EditSession:
                             f"scene unchanged")
         cage = self.cage(gesture.cage.id)
         self.history.push(MoveCagePoints(
-            label, gesture, gesture.field, gesture.cage.point_indices, gesture.values_now.copy(),
+            label, gesture.number, gesture.field, gesture.cage.point_indices, gesture.values_now.copy(),
             values, gesture.cage, dataclasses.replace(cage, deformed=mesh)),
             merge=True)
 

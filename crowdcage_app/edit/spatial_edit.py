@@ -40,6 +40,7 @@ frames inside (the interactions still cut are kept).
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,6 +56,8 @@ from ..solve.enclosed_update import EnclosedUpdate
 from ..solve.local_controls import LocalControls, rest_positions
 from ..solve.snapback import RATIO_TOL, SnapbackError, edge_ratios, polygon_edges, snapback
 
+#: Gesture numbers, unique in the process: an undo step knows its gesture by number.
+GESTURE_NUMBERS = itertools.count(1)
 #: User handles and pins weigh this many times ``wc`` (eq. 5): hard, to ~1e-7 of a drag.
 HARD_SCALE = 1000.0
 #: Default bound: no probed point of a frame moves more than this times the dragged
@@ -175,6 +178,7 @@ class SpatialGesture:
                  max_amplification: float = MAX_AMPLIFICATION) -> None:
         if not dragged and not pinned:
             raise EditError(f"cage {cage.id!r}: a drag needs at least one handle")
+        self.number = next(GESTURE_NUMBERS)
         self.cage = cage
         self.max_amplification = float(max_amplification)
         _check_inside(dragged, "handle", cage.current_boundary, cage.id)

@@ -18,7 +18,7 @@ from ..geometry.mvc import mean_value_coordinates
 from ..scene.model import Cage, Scene
 from ..solve.snapback import SnapbackError
 from ..solve.temporal import TemporalProblem, sync_rows, time_rows, track_points
-from .spatial_edit import EditError, Handle, handle_row
+from .spatial_edit import GESTURE_NUMBERS, EditError, Handle, handle_row
 
 
 class TemporalGesture:
@@ -44,6 +44,7 @@ class TemporalGesture:
                  weights: dict[str, float], interval_ratio: tuple[float, float]) -> None:
         if not dragged and not pinned:
             raise EditError(f"cage {cage.id!r}: a drag needs at least one handle")
+        self.number = next(GESTURE_NUMBERS)
         self.cage = cage
         m = len(cage.boundary)
         self.now = cage.current_boundary.copy()
