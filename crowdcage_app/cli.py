@@ -69,6 +69,11 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", type=Path, required=True, help="edited scene to write")
     p.add_argument("--report", type=Path, default=None,
                    help="write per-op timings and quality figures as JSON")
+    p.add_argument("--history-steps", type=int, default=None, metavar="N",
+                   help="undo steps kept (default: $CROWDCAGE_HISTORY_STEPS or 200)")
+    p.add_argument("--history-mb", type=float, default=None, metavar="MB",
+                   help="memory the undo steps may hold (default: $CROWDCAGE_HISTORY_MB "
+                        "or 1024)")
     p = sub.add_parser("export", help="write a scene in another format",
                        description="Export a .crowd scene.")
     p.add_argument("scene", type=Path)
@@ -176,7 +181,13 @@ def _cmd_edit(args: argparse.Namespace) -> int:
         _check_output(args.report, args.scene, args.script, args.output)
     scene = load_scene(args.scene)
     ops = load_script(args.script)
-    report = run_script(EditSession(scene), ops)
+    session = EditSession(scene)
+    session.params.history_steps = _budget(args.history_steps, "CROWDCAGE_HISTORY_STEPS", int,
+                                           session.params.history_steps)
+    session.params.history_mb = _budget(args.history_mb, "CROWDCAGE_HISTORY_MB", float,
+                                        session.params.history_mb)
+    session.apply_history_budget()
+    report = run_script(session, ops)
     save_scene(scene, args.output)
     if args.report is not None:
         text = json.dumps({"scene": str(args.scene), "script": str(args.script), "ops": report},
@@ -184,6 +195,20 @@ def _cmd_edit(args: argparse.Namespace) -> int:
         atomic_write(args.report, lambda fh: fh.write(text))
     print(f"wrote {args.output}: {len(ops)} ops applied, {len(scene.cages)} cages")
     return 0
+
+
+def _budget(given, variable: str, kind, default):
+    """An option's value, else the environment variable's, else ``default``."""
+    if given is not None:
+        return given
+    text = os.environ.get(variable)
+    if text is None:
+        return default
+    try:
+        return kind(text)
+    except ValueError:
+        raise SceneError(f"{variable}: expected {'an integer' if kind is int else 'a number'}, "
+                         f"got {text!r}") from None
 
 
 def _cmd_export(args: argparse.Namespace) -> int:

@@ -16,6 +16,7 @@ from conftest import TRAJECTORIES  # noqa: E402
 from crowdcage_app.scene.importers import import_trajectories  # noqa: E402
 from crowdcage_app.solve.snapback import edge_ratios, polygon_edges  # noqa: E402
 from test_ui_editor import Key, key, lasso, messages, rect, settle, show_window  # noqa: E402,F401
+from crowdcage_app.ui.cage_item import INTERIOR, Handle  # noqa: E402
 from test_ui_widgets import click, move, press, release, to_pixel  # noqa: E402
 
 
@@ -99,16 +100,15 @@ def test_keep_shows_what_holds_the_crowd_and_relax_lets_it_go(zara01, qtbot):
     np.testing.assert_array_equal(scene.cages[0].current_vertices, previews[-1])
     assert window.session.history.labels() == ["lasso", "set cage", "drag"]
 
-    # With two pins 2 m either side (Pin tool: a click adds a point handle, a second
-    # click on it pins it), the handle and the pins get local controls: it lands, the
-    # pins stay, and the handles are drawn where the drag put them.
+    # With two pins 2 m either side (added through the layer: a Pin tool click there
+    # may land on a walker's glyph), the handle and the pins get local controls: it
+    # lands, the pins stay, and the handles are drawn where the drag put them.
     window.editor.undo()
-    key(window, Key.Key_P)
-    for pin in ((-2.0, 9.5), (2.0, 9.2)):
-        click(window.spatial, to_pixel(window.spatial, *pin))
-        click(window.spatial, to_pixel(window.spatial, *pin))
-    key(window, Key.Key_V)
-    item = window.editor.layers["spatial"].items[cage_id]
+    layer = window.editor.layers["spatial"]
+    for pin in ((-2.0, 9.5), (2.0, 9.5)):
+        layer.add_interior(cage_id, pin)
+        layer.toggle_pin(cage_id, Handle(INTERIOR, len(layer.handles[cage_id].interior_pinned) - 1))
+    item = layer.items[cage_id]
     assert len(item.interior_points) == 3 and list(item.pinned_interior) == [1, 2]
     pins_before = item.interior_points[1:].copy()
     handle = item.interior_points[0].copy()
@@ -142,3 +142,18 @@ def test_a_script_with_the_setting_gives_the_headless_result(zara01, qtbot):
     assert window.scene_data.cages[0].boundary_interactions == "carry"
     assert records_equal(window.scene_data.cages[0], headless.scene.cages[0])
     np.testing.assert_array_equal(window.scene_data.points, headless.scene.points)
+
+
+def test_the_undo_budget_from_the_panel_and_the_edit_menu_says_what_went(zara01, qtbot):
+    from crowdcage_app.ui.params_panel import HISTORY_STEPS
+
+    window = zara01
+    window.params_panel.boxes[HISTORY_STEPS].setValue(1)
+    assert window.session.history.max_steps == 1
+    lasso(window, qtbot, rect(-4, 5, 0, 14))
+    assert window.actions["undo"].text() == "&Undo"
+    lasso(window, qtbot, rect(0.5, 5, 4, 14))
+    assert window.session.history.labels() == ["lasso"]
+    assert window.actions["undo"].text() == "&Undo (1 oldest steps dropped)"
+    window.editor.undo()
+    assert len(window.scene_data.cages) == 1 and not window.session.history.can_undo

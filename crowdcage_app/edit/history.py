@@ -3,13 +3,25 @@
 Every user action is a :class:`Command` with ``do`` and ``undo``.  A gesture that
 produces many commands (the moves of one drag) is merged into one undo step: a
 command whose :meth:`Command.merge` accepts the next one absorbs it.
+
+The history has a budget, as glue's and Blender's have: at most ``max_steps`` undo
+steps, and at most ``max_bytes`` of arrays that the steps hold and the scene does not
+(a drag's values from before it, the cages an operation replaced); the oldest steps go
+first, and :attr:`History.trimmed` counts them.
 """
 
 from __future__ import annotations
 
-from typing import Any
+import dataclasses
+from typing import Any, Iterator
+
+import numpy as np
 
 from ..scene.events import Signal
+
+#: Default budget: undo steps, and bytes of arrays held by the history alone.
+MAX_STEPS = 200
+MAX_BYTES = 1 << 30
 
 
 class Command:
@@ -31,23 +43,69 @@ class Command:
 class History:
     """Linear undo/redo stack over one scene; emits ``changed`` after every move."""
 
-    def __init__(self, scene: Any) -> None:
+    def __init__(self, scene: Any, max_steps: int = MAX_STEPS, max_bytes: int = MAX_BYTES) -> None:
         self.scene = scene
         self._done: list[Command] = []
         self._undone: list[Command] = []
         self.changed = Signal()
+        self.trimmed = 0
+        self.set_budget(max_steps, max_bytes)
+
+    def set_budget(self, max_steps: int, max_bytes: int) -> None:
+        """At most ``max_steps`` undo steps (>= 1) and ``max_bytes`` (>= 0) held by them;
+        the oldest steps over it go at once.
+
+        Raises
+        ------
+        ValueError
+            A budget out of range (one line naming it).
+        """
+        if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
+            raise ValueError(f"history steps: must be an integer >= 1, got {max_steps!r}")
+        if not (isinstance(max_bytes, (int, float)) and np.isfinite(max_bytes) and max_bytes >= 0):
+            raise ValueError(f"history memory: must be a size >= 0, got {max_bytes!r}")
+        self.max_steps, self.max_bytes = max_steps, int(max_bytes)
+        self._trim()
 
     def push(self, command: Command, merge: bool = False) -> None:
         """Do ``command`` and record it (merged into the last step when ``merge``).
 
         If ``do`` raises, nothing is recorded; the command must leave the scene as it
-        was when it fails.
+        was when it fails.  Then the oldest steps over the budget go.
         """
         command.do(self.scene)
         self._undone.clear()
         if not (merge and self._done and self._done[-1].merge(command)):
             self._done.append(command)
+            self._trim()
         self.changed.emit(command.label)
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the arrays the undo and redo steps hold that the scene does not."""
+        in_scene = {id(a) for a in _arrays(self.scene)}
+        seen: dict[int, int] = {}
+        for command in self._done + self._undone:
+            for a in _arrays(command):
+                if id(a) not in in_scene:
+                    seen[id(a)] = a.nbytes
+        return sum(seen.values())
+
+    def _trim(self) -> None:
+        """Drop the oldest undo steps while over the budget (never the newest one)."""
+        drop = max(0, len(self._done) - self.max_steps)
+        while len(self._done) - drop > 1 and self._over_bytes(drop):
+            drop += 1
+        if drop:
+            del self._done[:drop]
+            self.trimmed += drop
+
+    def _over_bytes(self, drop: int) -> bool:
+        kept, self._done = self._done, self._done[drop:]
+        try:
+            return self.nbytes > self.max_bytes
+        finally:
+            self._done = kept
 
     def undo(self) -> bool:
         """Undo the last step; a no-op returning False when there is none."""
@@ -80,3 +138,26 @@ class History:
     def labels(self) -> list[str]:
         """Labels of the steps that can be undone, oldest first."""
         return [c.label for c in self._done]
+
+
+def _arrays(obj: Any, depth: int = 4) -> Iterator[np.ndarray]:
+    """The numpy arrays an object holds: its fields, and those of the dataclasses,
+    lists, tuples and dicts in them, ``depth`` levels down (a command's values and the
+    cages it keeps; a scene's paths and cages)."""
+    if isinstance(obj, np.ndarray):
+        yield obj
+        return
+    if depth == 0:
+        return
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        values = [getattr(obj, f.name) for f in dataclasses.fields(obj)]
+    elif isinstance(obj, (list, tuple)):
+        values = list(obj)
+    elif isinstance(obj, dict):
+        values = list(obj.values())
+    elif isinstance(obj, Command):
+        values = list(vars(obj).values())
+    else:
+        return
+    for value in values:
+        yield from _arrays(value, depth - 1)

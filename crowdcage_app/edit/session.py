@@ -29,7 +29,7 @@ from ..geometry.cage_build import CageError, build_cage, cage_params, make_cage
 from ..geometry.tracks import track_locations, track_order
 from ..scene.model import Cage, Scene
 from ..solve.cage_terms import carried_points
-from .history import Command, History
+from .history import MAX_BYTES, MAX_STEPS, Command, History
 from .quality import changed_interactions
 from .spatial_edit import MAX_AMPLIFICATION, EditError, Handle, SpatialGesture
 from .temporal_edit import TemporalGesture
@@ -54,6 +54,8 @@ class EditParams:
     collision_strategy: str = "auto"      # "auto" (walkers may wait), "spatial", "temporal"
     boundary_interactions: str = Cage.BOUNDARY_INTERACTIONS[0]   # new spatial cages
     max_amplification: float = MAX_AMPLIFICATION   # no point of a frame moves more x the handle
+    history_steps: int = MAX_STEPS        # undo steps kept
+    history_mb: float = MAX_BYTES / 2**20  # memory the undo steps may hold beyond the scene
 
     def cage_params(self, space: str, margin: float | None = None,
                     max_vertices: int | None = None) -> dict[str, Any]:
@@ -202,7 +204,8 @@ class EditSession:
     def __init__(self, scene: Scene, params: EditParams | None = None) -> None:
         self.scene = scene
         self.params = params or EditParams()
-        self.history = History(scene)
+        self.history = History(scene, self.params.history_steps,
+                               int(self.params.history_mb * 2**20))
         self._gesture: Gesture | None = None
 
     # -- look-ups -----------------------------------------------------------------------
@@ -661,6 +664,19 @@ class EditSession:
                          rows=cage.rows if temporal else None, **params)
 
     # -- history ------------------------------------------------------------------------
+    def apply_history_budget(self) -> None:
+        """Give the history the budget in :attr:`params` (the oldest steps over it go).
+
+        Raises
+        ------
+        CageError
+            A budget out of range: steps >= 1, memory >= 0 MB.
+        """
+        try:
+            self.history.set_budget(self.params.history_steps, int(self.params.history_mb * 2**20))
+        except (ValueError, TypeError) as exc:
+            raise CageError(str(exc)) from None
+
     def undo(self) -> bool:
         """Undo the last step; False (and nothing changes) when there is none."""
         self._gesture = None  # an open drag refers to the state being undone

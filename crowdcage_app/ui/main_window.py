@@ -27,7 +27,7 @@ from .drag_controller import DragController
 from .editor import Editor
 from .jobs import JobRunner
 from .motion_actions import MotionActions
-from .params_panel import ParamsPanel
+from .params_panel import HISTORY_MB, HISTORY_STEPS, ParamsPanel
 from .recovery import AUTOSAVE_MS, Recovery, state_dir
 from .solver_thread import SolverThread
 from .spatial_view import SpatialView
@@ -131,6 +131,7 @@ class MainWindow(QtWidgets.QMainWindow):
         layout.addLayout(bar)
         self.setCentralWidget(central)
         self.params_panel = ParamsPanel(EditSession(empty_scene()).params)
+        self.params_panel.changed.connect(self._params_changed)
         dock = QtWidgets.QDockWidget("Parameters", self)
         dock.setObjectName("parameters")
         dock.setWidget(self.params_panel)
@@ -263,6 +264,14 @@ class MainWindow(QtWidgets.QMainWindow):
         history = self.session.history
         self.actions["undo"].setEnabled(history.can_undo)
         self.actions["redo"].setEnabled(history.can_redo)
+        # The Edit menu says when the budget dropped the oldest steps.
+        self.actions["undo"].setText(f"&Undo ({history.trimmed} oldest steps dropped)"
+                                     if history.trimmed else "&Undo")
+
+    def _params_changed(self, label: str) -> None:
+        if label in (HISTORY_STEPS, HISTORY_MB):
+            self.editor.now("set the undo budget", self.session.apply_history_budget)
+            self._update_undo_actions()
 
     def _update_title(self) -> None:
         name = self.path.name if self.path else "untitled"

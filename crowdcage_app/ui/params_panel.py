@@ -11,6 +11,7 @@ from PySide6 import QtCore, QtWidgets
 
 from ..edit.session import EditParams
 
+HISTORY_STEPS, HISTORY_MB = "Undo steps", "Undo memory (MB)"
 # (label, getter, setter, minimum, maximum, step, decimals, tooltip); decimals 0 = int.
 _FIELDS = (
     ("Cage margin (m)", lambda p: p.margin, lambda p, v: setattr(p, "margin", v),
@@ -41,6 +42,10 @@ _FIELDS = (
     ("Collision radius (m)", lambda p: p.collision_radius,
      lambda p, v: setattr(p, "collision_radius", v),
      0.05, 10.0, 0.05, 2, "Characters closer than this collide"),
+    (HISTORY_STEPS, lambda p: p.history_steps, lambda p, v: setattr(p, "history_steps", int(v)),
+     1, 10000, 10, 0, "Undo steps kept; the oldest go first"),
+    (HISTORY_MB, lambda p: p.history_mb, lambda p, v: setattr(p, "history_mb", float(v)),
+     1, 1e6, 256, 0, "Memory the undo steps may hold beyond the scene; the oldest go first"),
 )
 
 # Fields whose minimum stands for "automatic": shown as this text instead of the number.
