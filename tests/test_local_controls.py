@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 import shapely
 
-from crowdcage_app.solve.local_controls import RADIUS, LocalControls, rest_positions
-from crowdcage_app.geometry.mvc import mean_value_coordinates
+from crowdcage_app.solve.local_controls import RADIUS, LocalControls
 
 # An L-shaped (concave) cage, 6 x 6 m, and three controls inside it.
 BOUNDARY = np.array([[0, 0], [6, 0], [6, 2], [2, 2], [2, 6], [0, 6]], dtype=np.float64)
@@ -64,10 +63,13 @@ def test_controls_on_the_boundary_get_no_bump_and_twins_are_refused():
         LocalControls(BOUNDARY, np.array([[1.0, 1.0], [1.0, 1.0]]))
 
 
-def test_rest_positions_invert_the_mean_value_map():
-    # A deformation that is not affine: the map from rest to now bends.
-    now = BOUNDARY * [1.2, 0.9] + [0.3, 0.1] + np.random.default_rng(5).normal(0, 0.15, (6, 2))
-    rest = inside_points(50)
-    points = mean_value_coordinates(rest, BOUNDARY) @ now
-    np.testing.assert_allclose(rest_positions(points, BOUNDARY, now), rest, atol=1e-9)
-    np.testing.assert_array_equal(rest_positions(points, BOUNDARY, BOUNDARY), points)
+def test_gradients_give_the_jacobian_and_small_bumps_are_dropped(controls):
+    points = inside_points(50)
+    at_rest = np.vstack([BOUNDARY, CONTROLS])
+    jx, jy = controls.gradient_rows(points, 1e-5)
+    np.testing.assert_allclose(jx @ at_rest, np.tile([1.0, 0.0], (50, 1)), atol=1e-6)
+    np.testing.assert_allclose(jy @ at_rest, np.tile([0.0, 1.0], (50, 1)), atol=1e-6)
+    assert controls.reach(CONTROLS).all() and not controls.reach(np.array([[5.5, 1.9]])).any()
+    # A bump shorter than the mesh's edges holds no point: that control gets none.
+    small = LocalControls(BOUNDARY, np.array([[1.0, 1.0], [0.3, 3.0]]), min_radius=0.5)
+    assert list(small.kept) == [True, False]

@@ -53,7 +53,7 @@ from ..solve.cage_terms import (AffinePoints, cut_interactions, interaction_term
                                 relative_constraint_pins, rigid_interactions,
                                 touching_interactions)
 from ..solve.enclosed_update import EnclosedUpdate
-from ..solve.local_controls import LocalControls, rest_positions
+from ..solve.local_controls import LocalControls
 from ..solve.snapback import RATIO_TOL, SnapbackError, edge_ratios, polygon_edges, snapback
 
 #: Gesture numbers, unique in the process: an undo step knows its gesture by number.
@@ -167,8 +167,8 @@ class SpatialGesture:
         Where the relative constraints hold the crowd (``keep`` / ``carry``), for the view.
     limit : str or None
         What held the last frame back: ``"edge ratio"`` (a boundary edge), ``"fold"``
-        (a mesh triangle or a path segment would turn over), ``"path stretch"`` (a path
-        segment's length), ``"amplification"`` or None.
+        (a mesh triangle, a path segment or the map inside a bump would turn over),
+        ``"path stretch"`` (a path segment's length), ``"amplification"`` or None.
     """
 
     field = "points"
@@ -183,6 +183,7 @@ class SpatialGesture:
         self.max_amplification = float(max_amplification)
         _check_inside(dragged, "handle", cage.current_boundary, cage.id)
         _check_inside(pinned, "pin", cage.current_boundary, cage.id)
+        _check_apart(dragged + pinned, cage.current_boundary, cage.id)
         self.values_now = scene.points[cage.point_indices]
         self._edges = polygon_edges(len(cage.boundary))
         use, relative = self._interactions(scene)
@@ -269,9 +270,21 @@ class SpatialGesture:
         self._unfolded = np.zeros(len(cage.triangles), dtype=bool)
         self._unfolded[hit] = True
         self._unfolded &= signed_areas(cage.current_vertices, cage.triangles) > 0
+        self._jacobian_rows = self._bump_jacobians()
         ratios = edge_ratios(self.now, self.cage.boundary, self._edges)
         self.ratio = (min(float(ratio[0]), float(ratios.min())),
                       max(float(ratio[1]), float(ratios.max())))
+
+    def _bump_jacobians(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Gradient rows of the map at the enclosed points a bump reaches (up to
+        ``PROBES``): a bump may fold the crowd between two controls closer than a
+        mesh triangle, where neither the triangles nor a path segment would show it."""
+        if self.controls is None:
+            return None
+        near = np.flatnonzero(self.controls.reach(self.values_now))
+        near = near[::-(-len(near) // PROBES)] if len(near) else near
+        size = float(np.ptp(self.cage.current_boundary, axis=0).max())
+        return self.controls.gradient_rows(self.values_now[near], 1e-5 * size)
 
     def _probe_segments(self, offsets: np.ndarray
                         ) -> tuple[AffinePoints, np.ndarray, np.ndarray]:
@@ -295,48 +308,62 @@ class SpatialGesture:
                 np.maximum(length, floor))
 
     def _local_controls(self, points: list[tuple[float, float]]) -> LocalControls | None:
-        """Bumps around the point handles' rest positions (None if none gets one)."""
+        """Bumps around the point handles as they are now (None if none gets one).
+
+        A bump must reach at least one mesh edge: a smaller one, next to the boundary,
+        would hold no point and leave its handle free to "land" while nothing moves.
+        """
         cage = self.cage
-        rest = rest_positions(np.array(points), cage.boundary, cage.current_boundary)
+        edges = np.unique(np.sort(np.r_[cage.triangles[:, [0, 1]], cage.triangles[:, [1, 2]],
+                                        cage.triangles[:, [2, 0]]], axis=1), axis=0)
+        mesh = cage.current_vertices
+        edge = float(np.median(np.hypot(*(mesh[edges[:, 0]] - mesh[edges[:, 1]]).T)))
         try:
-            controls = LocalControls(cage.boundary, rest)
+            controls = LocalControls(cage.current_boundary, np.array(points), min_radius=edge)
         except ValueError as exc:
             raise EditError(f"cage {cage.id!r}: {exc}") from None
         return controls if controls.n_controls else None
 
     def _set_up_unknowns(self) -> None:
         """The unknowns now (``self.now``), the mesh's rows over them and the solver's
-        mesh: the boundary (smooth), or the boundary and then the controls."""
+        mesh: the boundary (smooth), or the boundary and then the controls.
+
+        With controls, every map is taken in the cage as it is now, and the solver's
+        rest mesh is the mesh now: the energy measures the gesture's own deformation.
+        (An earlier drag with controls leaves an interior that is no function of the
+        boundary, so the rest cage could not be mapped to it.)
+        """
         cage, m = self.cage, len(self.cage.boundary)
-        interior = cage.vertices[m:]
         if self.controls is None:
+            interior = cage.vertices[m:]
             self.now = cage.current_boundary.copy()
             self._mesh_rows = reduced_basis(mean_value_coordinates(interior, cage.boundary)
                                             if len(interior) else np.zeros((0, m)))
             self._solver_vertices, self._solver_triangles = cage.vertices, cage.triangles
             self._solver_basis = self._mesh_rows
+            self._snap_rest = cage.boundary
             return
         kept = self.controls.controls[self.controls.kept]
         k = len(kept)
-        # The controls' positions now: where their rest positions are in the cage now.
-        now = mean_value_coordinates(kept, cage.boundary) @ cage.current_boundary
-        self.now = np.vstack([cage.current_boundary, now])
+        mesh = cage.current_vertices
+        self.now = np.vstack([cage.current_boundary, kept])
         top = np.hstack([np.eye(m), np.zeros((m, k))])
-        inner = self.controls.rows(interior) if len(interior) else np.zeros((0, m + k))
+        inner = self.controls.rows(mesh[m:]) if len(mesh) > m else np.zeros((0, m + k))
         self._mesh_rows = np.vstack([top, inner])
         # The solver's mesh puts the controls (in no triangle) after the boundary, so
         # that its first m + k vertices are the unknowns.
-        self._solver_vertices = np.vstack([cage.boundary, kept, interior])
+        self._solver_vertices = np.vstack([cage.current_boundary, kept, mesh[m:]])
         self._solver_triangles = np.where(cage.triangles >= m, cage.triangles + k,
                                           cage.triangles)
         self._solver_basis = np.vstack([top, np.hstack([np.zeros((k, m)), np.eye(k)]), inner])
+        # The snapback's edge range stays that of the rest boundary.
+        self._snap_rest = np.vstack([cage.boundary, kept])
 
     def _point_rows(self) -> np.ndarray:
-        """``(k, u)`` rows of the enclosed points' rest positions over the unknowns."""
-        mvc = self.cage.mvc
+        """``(k, u)`` rows of the enclosed points over the unknowns."""
         if self.controls is None:
-            return mvc
-        return self.controls.rows(mvc @ self.cage.boundary, mvc)
+            return self.cage.mvc
+        return self.controls.rows(self.values_now)
 
     def _handle_map(self, handle: Handle) -> AffinePoints:
         """A handle as one row over the unknowns (a vertex, or a point inside the cage)."""
@@ -346,9 +373,7 @@ class SpatialGesture:
         if handle.vertex is not None:
             row = handle_row(handle, self.now[:m], self.cage.id)
             return AffinePoints(np.pad(row, ((0, 0), (0, len(self.now) - m))), np.zeros((1, 2)))
-        rest = rest_positions(np.array([handle.point]), self.cage.boundary,
-                              self.cage.current_boundary)
-        return AffinePoints(self.controls.rows(rest), np.zeros((1, 2)))
+        return AffinePoints(self.controls.rows(np.array([handle.point])), np.zeros((1, 2)))
 
     def _dragged_points(self, unknowns: np.ndarray) -> np.ndarray:
         """``(h, 2)`` where the dragged handles are for the unknowns."""
@@ -360,9 +385,8 @@ class SpatialGesture:
         points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         if not len(points):
             return points.copy()
-        rest = rest_positions(points, self.cage.boundary, self.cage.current_boundary)
-        mvc = mean_value_coordinates(rest, self.cage.boundary)
-        rows = mvc if self.controls is None else self.controls.rows(rest, mvc)
+        rows = (mean_value_coordinates(points, self.now) if self.controls is None
+                else self.controls.rows(points))
         return points + rows @ (np.asarray(unknowns, dtype=np.float64) - self.now)
 
     def solve(self, dragged_targets: np.ndarray, iterations: int = 5,
@@ -415,7 +439,7 @@ class SpatialGesture:
         """The snapback of a solved boundary, handles at full weight (or it as it is)."""
         H, g, _ = self.solver.quadratic_form()
         try:
-            projected, _ = snapback(H, g, self.solver.rest, boundary, edges=self._edges,
+            projected, _ = snapback(H, g, self._snap_rest, boundary, edges=self._edges,
                                     tau=self.ratio, max_iter=PROJECTION_ITERATIONS,
                                     time_budget=PROJECTION_SECONDS)
         except SnapbackError:
@@ -436,6 +460,11 @@ class SpatialGesture:
         segments = self._segments(boundary)
         if (np.einsum("ij,ij->i", segments, self._segment_vectors) <= 0).any():
             return "fold"
+        if self._jacobian_rows is not None:
+            change = boundary - self.now
+            gx, gy = self._jacobian_rows[0] @ change, self._jacobian_rows[1] @ change
+            if ((1 + gx[:, 0]) * (1 + gy[:, 1]) - gy[:, 0] * gx[:, 1] <= 0).any():
+                return "fold"
         # A segment's length may change by as much as the ratio range allows of the
         # length its ratio is taken to (its own, or the floor for very short steps).
         change = (np.hypot(*segments.T) - self._segment_now) / self._segment_rest
@@ -479,7 +508,7 @@ class SpatialGesture:
         scale[:self.n_dragged] = dragged_scale
         H, g, _ = self.solver.quadratic_form(scale)
         try:
-            boundary, self.snap_result = snapback(H, g, self.solver.rest, self.solution,
+            boundary, self.snap_result = snapback(H, g, self._snap_rest, self.solution,
                                                   edges=self._edges, tau=ratio)
         except SnapbackError as exc:
             raise EditError(f"cage {self.cage.id!r}: snapback failed ({exc})") from None
@@ -512,9 +541,11 @@ class SpatialGesture:
             held["centroid"] = self.held_by.mean(axis=0).tolist()
             held["bbox"] = [*self.held_by.min(axis=0).tolist(), *self.held_by.max(axis=0).tolist()]
         landed = missed <= LANDED * asked
+        # Short of the target with no bound reached: the pins pull against the handle.
+        limit = None if landed else (self.limit or "pins")
         return {"asked_m": asked, "moved_m": moved, "missed_m": missed,
                 "fraction": 1.0 if asked == 0 else 1.0 - missed / asked,
-                "limit": None if landed else self.limit, "held_by": held}
+                "limit": limit, "held_by": held}
 
     def values(self, boundary: np.ndarray) -> np.ndarray:
         """Enclosed points ``(k, 2)`` for a boundary ``(m, 2)``: the update product
@@ -539,6 +570,23 @@ def signed_areas(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
                   - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1]))
 
 
+def _check_apart(handles: list[Handle], boundary: np.ndarray, cage_id: str) -> None:
+    """Refuse two handles or pins at one place (closer than 1e-3 of the cage): they
+    would ask one point to be in two places, or hold it with no room to move."""
+    where = np.array([boundary[h.vertex] if h.vertex is not None and 0 <= h.vertex < len(boundary)
+                      else h.point if h.point is not None else (np.nan, np.nan)
+                      for h in handles], dtype=np.float64).reshape(-1, 2)
+    if len(where) < 2:
+        return
+    gap = np.hypot(*(where[:, None, :] - where[None, :, :]).transpose(2, 0, 1))
+    gap[np.diag_indices(len(where))] = np.inf
+    if np.nanmin(gap) < 1e-3 * float(np.ptp(boundary, axis=0).max()):
+        a, _ = np.unravel_index(np.nanargmin(gap), gap.shape)
+        x, y = where[a]
+        raise EditError(f"cage {cage_id!r}: two handles or pins at ({x:g}, {y:g}); "
+                        f"one place can be dragged or pinned, not both")
+
+
 def _check_inside(handles: list[Handle], kind: str, boundary: np.ndarray, cage_id: str) -> None:
     """Refuse a point handle or pin outside the cage as it is now (one line)."""
     points = [h.point for h in handles if h.point is not None]
@@ -556,6 +604,7 @@ def _check_inside(handles: list[Handle], kind: str, boundary: np.ndarray, cage_i
 
 _LIMITS = {"edge ratio": "a cage edge at its ratio limit",
            "fold": "the cage would fold over",
+           "pins": "the pins pull against the handle",
            "path stretch": "a path stretched to the ratio limit",
            "amplification": "points would outrun the handle"}
 

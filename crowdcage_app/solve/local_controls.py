@@ -8,13 +8,16 @@ a smooth bump around it that carries it there:
 
     p(X) = Lambda(p) B + Phi(p) (C - Lambda_C B),
 
-``Lambda`` the mean value coordinates w.r.t. the rest boundary, ``B (m, 2)`` the
-boundary and ``C (K, 2)`` the controls, ``Lambda_C`` the controls' own coordinates and
+``Lambda`` the mean value coordinates w.r.t. the cage's boundary as the gesture finds
+it, ``B (m, 2)`` the boundary and ``C (K, 2)`` the controls, ``Lambda_C`` the controls'
+own coordinates and
 ``Phi (., K)`` Wendland C2 bumps ``(1 - r/R)^4 (4 r/R + 1)``, made to interpolate (``Phi``
 is the identity at the controls).  The bump of ``c_k`` reaches ``RADIUS`` of the way
-to the boundary, so the boundary vertices stay functions of ``B`` alone.  At rest
-``C = Lambda_C B`` and ``p = Lambda(p) B``: nothing moves until a control does, and a
-rigid move of all unknowns moves every point rigidly.  Every point is affine in
+to the boundary, so the boundary vertices stay functions of ``B`` alone.  At the
+start ``C = Lambda_C B`` and ``p = Lambda(p) B``: nothing moves until a control does, and a
+rigid move of all unknowns moves every point rigidly.  A bump that reaches less than
+``min_radius`` (a control at the boundary) holds no point: that control is a plain
+point of the boundary's map instead.  Every point is affine in
 ``[B; C]`` with a row of ``m + K`` entries, so the cage solver, the update product
 and the snapback work on them unchanged.
 """
@@ -39,9 +42,11 @@ class LocalControls:
     Parameters
     ----------
     boundary : (m, 2) float64
-        The rest boundary.
+        The cage's boundary now.
     controls : (K, 2) float64
-        Rest positions of the point handles and pins, inside ``boundary``.
+        The point handles and pins now, inside ``boundary``.
+    min_radius : float
+        Controls whose bump would reach less far get none.
 
     Attributes
     ----------
@@ -56,14 +61,15 @@ class LocalControls:
         Two controls at the same place (their bumps cannot interpolate).
     """
 
-    def __init__(self, boundary: np.ndarray, controls: np.ndarray) -> None:
+    def __init__(self, boundary: np.ndarray, controls: np.ndarray, min_radius: float = 0.0
+                 ) -> None:
         self.boundary = np.asarray(boundary, dtype=np.float64)
         self.controls = np.asarray(controls, dtype=np.float64).reshape(-1, 2)
         outline = shapely.Polygon(self.boundary).exterior
         distance = shapely.distance(outline, shapely.points(self.controls))
         size = float(np.ptp(self.boundary, axis=0).max())
-        self.kept = distance > _NEAR_BOUNDARY * size
         self.radius = RADIUS * distance
+        self.kept = (distance > _NEAR_BOUNDARY * size) & (self.radius >= min_radius)
         centres = self.controls[self.kept]
         gram = self._bumps(centres)
         if len(centres) and np.linalg.cond(gram) > 1e12:
@@ -84,30 +90,23 @@ class LocalControls:
         q = np.clip(r, 0.0, 1.0)
         return (1.0 - q) ** 4 * (4.0 * q + 1.0)
 
-    def rows(self, points: np.ndarray, mvc: np.ndarray | None = None) -> np.ndarray:
-        """``(p, m + K)`` rows over ``[B; C]`` of rest ``points (p, 2)``.
-
-        ``mvc (p, m)``: their mean value coordinates when known (the cage keeps them
-        for its enclosed points).
-        """
+    def rows(self, points: np.ndarray) -> np.ndarray:
+        """``(p, m + K)`` rows over ``[B; C]`` of ``points (p, 2)`` inside the cage now."""
         points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        if mvc is None:
-            mvc = mean_value_coordinates(points, self.boundary)
+        mvc = mean_value_coordinates(points, self.boundary)
         phi = self._bumps(points) @ self._inverse
         return np.hstack([mvc - phi @ self._control_mvc, phi])
 
+    def gradient_rows(self, points: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+        """``d rows / dx`` and ``d rows / dy`` at ``points (p, 2)``, ``(p, m + K)`` each,
+        by central differences of ``step`` metres: the map's Jacobian is
+        ``I + [Jx @ dX, Jy @ dX]`` for a change ``dX`` of the unknowns."""
+        points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        dx, dy = np.array([step, 0.0]), np.array([0.0, step])
+        return ((self.rows(points + dx) - self.rows(points - dx)) / (2 * step),
+                (self.rows(points + dy) - self.rows(points - dy)) / (2 * step))
 
-def rest_positions(points: np.ndarray, rest: np.ndarray, now: np.ndarray,
-                   iterations: int = 20) -> np.ndarray:
-    """Where ``points (p, 2)`` sit in the rest cage ``rest (m, 2)``, given the cage is
-    now ``now (m, 2)``: ``x`` with ``mvc(x, rest) @ now == points``, by fixed point
-    iteration from ``points`` (exact when ``now == rest``)."""
-    x = np.array(points, dtype=np.float64, copy=True)
-    if np.array_equal(rest, now):
-        return x
-    for _ in range(iterations):
-        miss = points - mean_value_coordinates(x, rest) @ now
-        x += miss
-        if np.abs(miss).max(initial=0.0) < 1e-12 * (1.0 + np.abs(points).max()):
-            break
-    return x
+    def reach(self, points: np.ndarray) -> np.ndarray:
+        """``(p,)`` bool: ``points`` that some kept control's bump reaches."""
+        points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        return (self._bumps(points) > 0).any(axis=1)
