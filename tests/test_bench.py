@@ -44,6 +44,10 @@ def test_json_has_every_figure_for_each_row(report, capsys):
         assert r["temporal_snapback_method"] == "qp"
         assert r["laplacian_unknowns"] == 2 * r["points"] and r["laplacian_factor_nnz"] > 0
         assert r["interactions"] > 0 and r["temporal_points"] > 0
+        # The undo step holds the enclosed points' values before and after (one cage
+        # around everyone), and the cage's mesh before: not the gesture.
+        values_mb = 2 * r["points"] * 2 * 8 / 2**20
+        assert values_mb <= r["undo_mb_per_drag"] <= values_mb + 0.1
     assert data["targets"] == []      # targets are on rows d and e
 
 

@@ -13,6 +13,9 @@ milliseconds, each the median over ``repeat`` runs in this process:
     One drag frame of warm-started ARAP iterations (``SpatialGesture.solve`` with
     ``bounded=False``, the paper's drag), for ``repeat`` mouse moves along the last
     half of the drag.
+``undo_mb_per_drag``
+    What the undo step of the drag and its release holds beyond the scene
+    (``History.nbytes``), in MB: the enclosed points' values before and after.
 ``bounded_solve_ms``
     The editor's drag frame on the same stretch: the solve, projected into the edge
     range by the snapback and cut back to the amplification bound
@@ -245,14 +248,16 @@ def _spatial(scene: Scene, m: int, repeat: int) -> tuple[dict, list, list, np.nd
     snapback_ms = median_ms(snap, repeat)
     result = gesture.snap_result
     gesture.solution = dragged.copy()
+    held_before = session.history.nbytes       # the lasso step: its cage is the scene's
     release_ms, _ = _once_ms(lambda: session.release(cage_id))
+    undo_mb = (session.history.nbytes - held_before) / 2**20
     bounded = []
     for k in range(1, repeat + 1):          # the editor's frames: kept in range
         t0 = time.perf_counter()
         gesture.solve(start + (goal - start) * (0.5 + 0.5 * k / repeat))
         bounded.append((time.perf_counter() - t0) * 1e3)
     out = {"setup_ms": setup_ms, "begin_ms": begin_ms,
-           "bounded_solve_ms": statistics.median(bounded)}
+           "bounded_solve_ms": statistics.median(bounded), "undo_mb_per_drag": undo_mb}
     out.update({f"{name}_ms": statistics.median(values) for name, values in times.items()})
     out.update({"snapback_ms": snapback_ms,
                 "release_ms": release_ms, "snapback_method": result.method,

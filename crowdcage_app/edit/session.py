@@ -191,6 +191,25 @@ class AttachClip(Command):
         self._restore(scene, self.before)
 
 
+def mouse_path(start: np.ndarray, targets: np.ndarray, frames: int) -> list[np.ndarray]:
+    """The handle targets of a scripted drag, as ``frames`` even mouse moves.
+
+    Parameters
+    ----------
+    start, targets : (h, 2) float64
+    frames : int
+
+    Returns
+    -------
+    list of (h, 2) float64
+        The last is ``targets``.  :meth:`EditSession.drag` and the editor's script
+        runner (``DragController.drive``) both play these.
+    """
+    start = np.asarray(start, dtype=np.float64)
+    targets = np.asarray(targets, dtype=np.float64).reshape(start.shape)
+    return [start + (targets - start) * (k / frames) for k in range(1, frames + 1)]
+
+
 class EditSession:
     """Headless editing of one scene with one undo history.
 
@@ -492,9 +511,8 @@ class EditSession:
         gesture = self.begin_drag(cage_id, handles, pins)
         targets = np.array([Handle.parse(h, dragged=True).to for h in handles]).reshape(-1, 2)
         start = time.perf_counter()
-        for k in range(1, frames + 1):
-            boundary = gesture.solve(gesture.dragged_start
-                                     + (targets - gesture.dragged_start) * (k / frames))
+        for moved in mouse_path(gesture.dragged_start, targets, frames):
+            boundary = gesture.solve(moved)
         solve_ms = (time.perf_counter() - start) * 1e3 / frames
         start = time.perf_counter()
         self.apply_drag(gesture, boundary)

@@ -16,6 +16,7 @@ import time
 import numpy as np
 from PySide6 import QtCore
 
+from ..edit.session import mouse_path
 from ..edit.spatial_edit import landing_summary
 from .cage_item import Handle
 from .editor import Editor
@@ -133,10 +134,10 @@ class DragController(QtCore.QObject):
         number = self.gesture
         self.wait(lambda: self.start is not None or self.gesture != number)
         targets = np.array([h["to"] for h in handles], dtype=np.float64).reshape(-1, 2)
-        for k in range(1, frames + 1):
+        for k, moved in enumerate(mouse_path(self.start, targets, frames), start=1):
             if self.gesture != number:
                 return
-            self.move(self.start + (targets - self.start) * (k / frames))
+            self.move(moved)
             self.wait(lambda k=k: self._shown >= k or self.gesture != number)
         self.release("commit")
         self.wait(lambda: self.gesture != number)
