@@ -265,11 +265,16 @@ class SpatialGesture:
         # and not folded before the drag (an old file).
         cage = self.cage
         rest = cage.mvc[::-(-k // FOLD_PROBES)] @ cage.boundary if k else np.zeros((0, 2))
-        triangles = shapely.polygons(cage.vertices[cage.triangles])
-        _, hit = shapely.STRtree(triangles).query(shapely.points(rest), predicate="intersects")
-        self._unfolded = np.zeros(len(cage.triangles), dtype=bool)
-        self._unfolded[hit] = True
-        self._unfolded &= signed_areas(cage.current_vertices, cage.triangles) > 0
+        # Points closer than a tenth of a boundary edge count once (dense paths at
+        # 30 fps give thousands a triangle).
+        cell = 0.1 * float(np.hypot(*np.diff(cage.boundary, axis=0).T).mean())
+        if len(rest) and cell > 0:
+            ij = np.floor((rest - rest.min(axis=0)) / cell).astype(np.int64)
+            _, first = np.unique(ij[:, 0] * (int(ij[:, 1].max()) + 1) + ij[:, 1],
+                                 return_index=True)
+            rest = rest[first]
+        self._unfolded = (triangles_holding(cage.vertices, cage.triangles, rest)
+                          & (signed_areas(cage.current_vertices, cage.triangles) > 0))
         self._jacobian_rows = self._bump_jacobians()
         ratios = edge_ratios(self.now, self.cage.boundary, self._edges)
         self.ratio = (min(float(ratio[0]), float(ratios.min())),
@@ -568,6 +573,34 @@ def signed_areas(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     a, b, c = vertices[triangles[:, 0]], vertices[triangles[:, 1]], vertices[triangles[:, 2]]
     return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1])
                   - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1]))
+
+
+def triangles_holding(vertices: np.ndarray, triangles: np.ndarray, points: np.ndarray,
+                      block: int = 32) -> np.ndarray:
+    """Which triangles hold at least one of ``points``: ``(t,)`` bool.
+
+    Parameters
+    ----------
+    vertices : (n, 2) float64
+    triangles : (t, 3) int64
+    points : (p, 2) float64
+
+    Barycentric tests over blocks of triangles: large numpy products, which let the
+    editor's UI thread run while a drag is set up (a spatial index held it 40 ms).
+    """
+    a, b, c = (vertices[triangles[:, k]] for k in range(3))
+    ab, ac = b - a, c - a
+    det = ab[:, 0] * ac[:, 1] - ab[:, 1] * ac[:, 0]
+    hit = np.zeros(len(triangles), dtype=bool)
+    for first in range(0, len(triangles), block):
+        s = slice(first, first + block)
+        px = points[:, 0, None] - a[None, s, 0]                     # (p, block)
+        py = points[:, 1, None] - a[None, s, 1]
+        u = (px * ac[None, s, 1] - py * ac[None, s, 0]) / det[None, s]
+        v = (py * ab[None, s, 0] - px * ab[None, s, 1]) / det[None, s]
+        inside = (u >= -1e-12) & (v >= -1e-12) & (u + v <= 1 + 1e-12)
+        hit[s] = inside.any(axis=0)
+    return hit
 
 
 def _check_apart(handles: list[Handle], boundary: np.ndarray, cage_id: str) -> None:

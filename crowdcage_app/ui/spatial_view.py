@@ -102,7 +102,7 @@ class SpatialView(pg.PlotWidget):
         self.held.setZValue(25)
         self.addItem(self.links)
         self.addItem(self.characters)
-        self.addItem(self.held)
+        self.addItem(self.held, ignoreBounds=True)      # marks only: no auto-range work
         self._obstacles: list[QtWidgets.QGraphicsPolygonItem] = []
         self.scene_data: Scene | None = None
         self._preview: _Preview | None = None    # a drag drawn over the scene's points
@@ -263,7 +263,7 @@ class SpatialView(pg.PlotWidget):
         points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         if len(points):
             self.held.setData(pos=points)
-        else:
+        elif len(self.held.data):          # clearing an empty item still costs a redraw
             self.held.clear()
 
     @property
