@@ -149,11 +149,11 @@ def test_every_frame_is_bounded_and_the_release_keeps_the_last(scenes, name, mod
         "drag: landed" if landing["limit"] is None else "drag: held at")
 
 
-@pytest.mark.parametrize("name", ["zara02", "zara01"])
+@pytest.mark.parametrize("name", list(CASES))
 def test_relax_lands_the_issue_cases_between_their_pins(scenes, name):
     """The issue's target: with relax the handle lands within 5% of its target, the
     pins hold, and no frame leaves the range (checked above); the point handle and the
-    pins get local controls.  (students003 gets 70%: a boundary edge reaches 2.)"""
+    pins get local controls."""
     _, _, polygon, handle, target, pins = CASES[name]
     session = EditSession(scenes(name))
     cage_id = session.lasso(polygon, boundary_interactions="relax")
@@ -164,21 +164,32 @@ def test_relax_lands_the_issue_cases_between_their_pins(scenes, name):
     assert landing["missed_m"] <= 0.05 * landing["asked_m"], landing
 
 
-@pytest.mark.parametrize("name", ["zara01"])
-def test_relax_lands_a_lone_handle_that_keep_holds(scenes, name):
-    _, _, polygon, handle, target, _ = CASES[name]
+def test_relax_lands_a_lone_handle_that_carry_holds(scenes):
+    """zara01, the handle alone: carry keeps the interactions in the padding, whose blend
+    fights a translation (no pins, so no local controls), and is held; relax lands."""
+    _, _, polygon, handle, target, _ = CASES["zara01"]
     landed = {}
-    for mode in ("keep", "relax"):
-        session = EditSession(scenes(name))
+    for mode in ("carry", "relax"):
+        session = EditSession(scenes("zara01"))
         cage_id = session.lasso(polygon, boundary_interactions=mode)
         session.drag(cage_id, [{"point": list(handle), "to": list(target)}])
         landed[mode] = session.release(cage_id)
-    keep, relax = landed["keep"], landed["relax"]
+    carry, relax = landed["carry"], landed["relax"]
     assert relax["landing"]["fraction"] >= 0.98 and relax["landing"]["limit"] is None
-    assert keep["landing"]["fraction"] < 0.9 and keep["landing"]["limit"] is not None
-    assert keep["landing"]["held_by"]["count"] > 50
-    assert "points of interactions cut by the cage hold it" in landing_summary(keep)
+    assert carry["landing"]["fraction"] < 0.9 and carry["landing"]["limit"] is not None
+    assert landing_summary(carry).startswith("drag: held at")
     assert landing_summary(relax).startswith("drag: landed")
+
+
+def test_a_long_drag_in_keep_says_what_holds_it(scenes):
+    """zara01, keep, the handle 3 m up: the edge range holds it, and the report names
+    the 126 points of cut groups that hold the crowd."""
+    session = EditSession(scenes("zara01"))
+    cage_id = session.lasso(CASES["zara01"][2], boundary_interactions="keep")
+    session.drag(cage_id, [{"point": [0.0, 9.5], "to": [0.0, 12.5]}])
+    report = session.release(cage_id)
+    assert report["landing"]["fraction"] < 0.9 and report["landing"]["held_by"]["count"] == 126
+    assert "points of interactions cut by the cage hold it" in landing_summary(report)
 
 
 def test_carry_takes_the_partners_frames_in_and_leaves_other_cages_alone(scenes):
@@ -415,9 +426,10 @@ def test_a_handle_dragged_over_a_pin_does_not_fold_the_cage(scenes):
             assert (signed_areas(gesture.mesh(frame), cage.triangles)[with_paths] > 0).all()
         session.apply_drag(gesture, shown[-1])
         results[name] = session.release(cage_id)["landing"]
-    # Away, the bump around the handle folds the crowd ahead of it past 1.8 m of 2.1.
-    assert results["away"]["fraction"] > 0.8
-    assert results["over"]["limit"] == "fold" and results["over"]["fraction"] < 0.9
+    # Both ways the map would fold before the handle gets there: ahead of the handle
+    # towards the boundary, which stays, or over the pin.
+    for result in results.values():
+        assert result["limit"] == "fold" and 0.2 < result["fraction"] < 0.9
 
 
 def test_an_undo_step_does_not_keep_its_gesture(scenes):

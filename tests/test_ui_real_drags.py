@@ -54,7 +54,7 @@ def drag_from(window, qtbot, start_xy, end_xy, while_held=None, steps=10):
     settle(window, qtbot)
 
 
-def test_keep_shows_what_holds_the_crowd_and_relax_lets_it_go(zara01, qtbot):
+def test_a_held_drag_shows_what_holds_the_crowd_and_relaxed_drags_land(zara01, qtbot):
     window = zara01
     scene = window.scene_data
     previews = []
@@ -67,12 +67,12 @@ def test_keep_shows_what_holds_the_crowd_and_relax_lets_it_go(zara01, qtbot):
     menu = boundary_menu(window)
     assert menu["&Keep (Pin the Inside Side)"].isChecked()
 
-    # A point handle (Pin tool click) at (0, 9.5), dragged to (0.5, 10).
+    # A point handle (Pin tool click) at (0, 9.5), dragged 3 m up: the edge range holds it.
     key(window, Key.Key_P)
     click(window.spatial, to_pixel(window.spatial, 0.0, 9.5))
     key(window, Key.Key_V)
     held_seen = []
-    drag_from(window, qtbot, (0.0, 9.5), (0.5, 10.0),
+    drag_from(window, qtbot, (0.0, 9.5), (0.0, 12.5),
               while_held=lambda: held_seen.append(len(window.spatial.held.data)))
     assert held_seen[0] > 50                      # the relative constraints' points
     assert len(window.spatial.held.data) == 0     # gone once the drag is over
@@ -86,7 +86,7 @@ def test_keep_shows_what_holds_the_crowd_and_relax_lets_it_go(zara01, qtbot):
     assert held_message.startswith("drag: held at")
     assert "points of interactions cut by the cage hold it" in held_message
 
-    # Undo the drag; Cage > Boundary Interactions > Relax (one undo step); the same drag lands.
+    # Undo the drag; Cage > Boundary Interactions > Relax (one undo step); a drag lands.
     window.editor.undo()
     menu["&Relax"].trigger()
     settle(window, qtbot)

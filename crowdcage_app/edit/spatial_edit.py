@@ -60,6 +60,10 @@ from ..solve.snapback import RATIO_TOL, SnapbackError, edge_ratios, polygon_edge
 GESTURE_NUMBERS = itertools.count(1)
 #: User handles and pins weigh this many times ``wc`` (eq. 5): hard, to ~1e-7 of a drag.
 HARD_SCALE = 1000.0
+#: With local controls the boundary vertices stay where they are, softly (a quarter of
+#: the paper's wm): the crowd moves around the handle, not the cage around it.  Without
+#: it a boundary edge reached 2 first (students003 between two pins: 70% instead of 100%).
+BOUNDARY_STAY = 5.0
 #: Default bound: no probed point of a frame moves more than this times the dragged
 #: handle's own move.
 MAX_AMPLIFICATION = 1.5
@@ -200,7 +204,9 @@ class SpatialGesture:
             inter.i[use], inter.b[use], inter.j[use], inter.c[use], inter.d[use])
         self._set_up_handles(dragged, pinned, relative)
         handle_weights = np.r_[np.full(len(dragged) + len(pinned), weights["c"] * HARD_SCALE),
-                               np.full(len(relative), weights["c"])]
+                               np.full(len(relative), weights["c"]),
+                               np.full(len(self.handles.rows) - len(dragged) - len(pinned)
+                                       - len(relative), BOUNDARY_STAY)]
         try:
             self.solver = CageSolver(self._solver_vertices, self._solver_triangles,
                                      self._solver_basis, self.handles,
@@ -236,17 +242,29 @@ class SpatialGesture:
 
     def _set_up_handles(self, dragged: list[Handle], pinned: list[Handle],
                         relative: np.ndarray) -> None:
-        """The handle rows (user handles, pins, then the relative constraints' points),
-        the pins' targets and where the dragged handles start."""
+        """The handle rows (user handles, pins, the relative constraints' points, then
+        the boundary's stays), the fixed targets and where the dragged handles start."""
         handles = [self._handle_map(h) for h in dragged + pinned]
         self.n_dragged = len(dragged)
         pairs = self.enclosed.take(relative)
-        self.handles = AffinePoints(np.vstack([h.rows for h in handles] + [pairs.rows]),
-                                    np.vstack([h.offsets for h in handles] + [pairs.offsets]))
+        stays = self._boundary_stays()
+        self.handles = AffinePoints(np.vstack([h.rows for h in handles] + [pairs.rows, stays.rows]),
+                                    np.vstack([h.offsets for h in handles]
+                                              + [pairs.offsets, stays.offsets]))
         self.fixed_targets = np.vstack(
-            [h(self.now) for h in handles[self.n_dragged:]] + [self.values_now[relative]])
+            [h(self.now) for h in handles[self.n_dragged:]] + [self.values_now[relative],
+                                                                stays(self.now)])
         self.dragged_start = np.array([h(self.now)[0] for h in handles[:self.n_dragged]]
                                       ).reshape(-1, 2)
+
+    def _boundary_stays(self) -> AffinePoints:
+        """Rows keeping the boundary vertices where they are (``BOUNDARY_STAY``), with
+        local controls only; the paper's drag has none."""
+        u = len(self.now)
+        if self.controls is None or BOUNDARY_STAY <= 0:
+            return AffinePoints(np.zeros((0, u)), np.zeros((0, 2)))
+        m = len(self.cage.boundary)
+        return AffinePoints(np.eye(u)[:m], np.zeros((m, 2)))
 
     def _set_up_bounds(self, offsets: np.ndarray, ratio: tuple[float, float]) -> None:
         """The probes of the amplification and path bounds, and the edge range.
