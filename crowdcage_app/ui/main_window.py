@@ -264,9 +264,11 @@ class MainWindow(QtWidgets.QMainWindow):
         history = self.session.history
         self.actions["undo"].setEnabled(history.can_undo)
         self.actions["redo"].setEnabled(history.can_redo)
-        # The Edit menu says when the budget dropped the oldest steps.
-        self.actions["undo"].setText(f"&Undo ({history.trimmed} oldest steps dropped)"
-                                     if history.trimmed else "&Undo")
+        # The Edit menu says when the budget dropped the oldest steps (set only on a
+        # change: a new text relays out the toolbar).
+        text = f"&Undo ({history.trimmed} oldest steps dropped)" if history.trimmed else "&Undo"
+        if self.actions["undo"].text() != text:
+            self.actions["undo"].setText(text)
 
     def _params_changed(self, label: str) -> None:
         if label in (HISTORY_STEPS, HISTORY_MB):
