@@ -512,3 +512,24 @@ def test_two_handles_at_one_place_are_refused_in_one_line(scenes):
     with pytest.raises(EditError, match="two handles or pins at"):
         session.drag(cage_id, [{"point": [-2.0, -4.0], "to": [-1.0, -3.0]}],
                      [{"point": [-2.0, -4.0 + 1e-6]}])
+
+
+def test_a_plain_drag_after_a_local_one_starts_where_the_cage_is(scenes):
+    """After a drag with local controls the interior is no function of the boundary; a
+    following drag without pins solves on the mesh as it is, so a still mouse moves
+    nothing even with no amplification bound to hide a jump."""
+    session = EditSession(scenes("zara02"))
+    session.params.max_amplification = float("inf")
+    cage_id = session.lasso(CASES["zara02"][2], boundary_interactions="relax")
+    _, _, _, handle, target, pins = CASES["zara02"]
+    gesture, shown = drag_frames(session, cage_id, handle, target, pins)
+    session.apply_drag(gesture, shown[-1])
+    session.release(cage_id)
+    gesture = session.begin_drag(cage_id, [{"point": [-3.0, -6.0], "to": [-2.5, -6.0]}])
+    assert gesture.controls is None and gesture.rest_is_now
+    still = gesture.solve(gesture.dragged_start)
+    # Micrometres at most (the solve's convergence and the float32 update), where the
+    # mean value interior took 3.5 cm.
+    np.testing.assert_allclose(gesture.values(still), gesture.values_now, atol=1e-6)
+    np.testing.assert_allclose(gesture.mesh(still), session.cage(cage_id).current_vertices,
+                               atol=1e-6)

@@ -169,6 +169,9 @@ class SpatialGesture:
         Scene spatial interactions the drag leaves out (``relax`` only).
     held_by : (s, 2) float64
         Where the relative constraints hold the crowd (``keep`` / ``carry``), for the view.
+    rest_is_now : bool
+        The solver takes the cage's mesh as it is now for its rest (local controls, or
+        a cage an earlier drag with them left), not the cage's rest mesh.
     limit : str or None
         What held the last frame back: ``"edge ratio"`` (a boundary edge), ``"fold"``
         (a mesh triangle, a path segment or the map inside a bump would turn over),
@@ -363,12 +366,21 @@ class SpatialGesture:
             self._mesh_rows = reduced_basis(mean_value_coordinates(interior, cage.boundary)
                                             if len(interior) else np.zeros((0, m)))
             self._solver_vertices, self._solver_triangles = cage.vertices, cage.triangles
-            self._solver_basis = self._mesh_rows
             self._snap_rest = cage.boundary
+            self.rest_is_now = not self._paper_state()
+            if self.rest_is_now:
+                # An earlier drag with local controls left an interior that is no
+                # function of the boundary: solve on the mesh as it is, as they do.
+                mesh = cage.current_vertices
+                self._mesh_rows = reduced_basis(mean_value_coordinates(mesh[m:], self.now)
+                                                if len(mesh) > m else np.zeros((0, m)))
+                self._solver_vertices = mesh
+            self._solver_basis = self._mesh_rows
             return
         kept = self.controls.controls[self.controls.kept]
         k = len(kept)
         mesh = cage.current_vertices
+        self.rest_is_now = True
         self.now = np.vstack([cage.current_boundary, kept])
         top = np.hstack([np.eye(m), np.zeros((m, k))])
         inner = self.controls.rows(mesh[m:]) if len(mesh) > m else np.zeros((0, m + k))
@@ -382,11 +394,23 @@ class SpatialGesture:
         # The snapback's edge range stays that of the rest boundary.
         self._snap_rest = np.vstack([cage.boundary, kept])
 
+    def _paper_state(self) -> bool:
+        """The cage's mesh now is its rest mesh's map by mean value coordinates of the
+        boundary now (every drag so far was the paper's)."""
+        cage, m = self.cage, len(self.cage.boundary)
+        if not len(cage.deformed) or len(cage.vertices) == m:
+            return True
+        mapped = self._mesh_rows[m:] @ cage.current_boundary
+        size = float(np.ptp(cage.current_boundary, axis=0).max())
+        return bool(np.abs(mapped - cage.current_vertices[m:]).max() <= 1e-9 * size)
+
     def _point_rows(self) -> np.ndarray:
         """``(k, u)`` rows of the enclosed points over the unknowns."""
-        if self.controls is None:
-            return self.cage.mvc
-        return self.controls.rows(self.values_now)
+        if self.controls is not None:
+            return self.controls.rows(self.values_now)
+        if self.rest_is_now:
+            return mean_value_coordinates(self.values_now, self.now)
+        return self.cage.mvc
 
     def _handle_map(self, handle: Handle) -> AffinePoints:
         """A handle as one row over the unknowns (a vertex, or a point inside the cage)."""
