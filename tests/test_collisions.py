@@ -5,9 +5,10 @@ import numpy as np
 import pytest
 import shapely
 
-from crowdcage_app.edit.collision_edit import (Cancelled, CollisionError, ReplacePaths,
+from crowdcage_app.edit.collision_edit import (Cancelled, CollisionError,
                                                avoid_collisions, bench_collisions,
                                                resolve_cage_overlap)
+from crowdcage_app.edit.commands import ReplacePaths
 from crowdcage_app.edit.history import History
 from crowdcage_app.edit.session import EditSession
 from crowdcage_app.geometry.cage_build import make_cage
@@ -18,7 +19,7 @@ from crowdcage_app.scene.model import Obstacles, Scene, SceneError, records_equa
 from crowdcage_app.scene.validate import first_time_reversal, validate
 from crowdcage_app.solve.collision_detect import (ObstacleField, Tracks, closest_approach,
                                                   detect_collisions)
-from crowdcage_app.solve.collision_resolve import CagePlan, RelaxParams, cage_displacement
+from crowdcage_app.solve.collision_cages import CagePlan, RelaxParams, cage_displacement
 
 from conftest import SAMPLE_SCENES, TRAJECTORIES
 

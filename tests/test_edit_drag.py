@@ -9,7 +9,7 @@ from scipy.spatial import cKDTree
 
 from crowdcage_app.cli import main
 from crowdcage_app.edit.session import EditSession
-from crowdcage_app.edit.spatial_edit import EditError
+from crowdcage_app.edit.handles import EditError
 from crowdcage_app.scene.fileformat import load_scene
 from crowdcage_app.scene.importers import import_trajectories
 from crowdcage_app.scene.model import records_equal

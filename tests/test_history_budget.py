@@ -46,9 +46,9 @@ def test_the_memory_budget_counts_what_the_steps_hold_and_keeps_the_newest():
     assert history.nbytes <= 2500 and len(history.labels()) == 2 and history.trimmed == 3
     history.push(Add(10_000))              # over the budget alone: still undoable
     assert history.labels() == ["add"] and history.nbytes == 10_000
-    with pytest.raises(ValueError, match="history steps: must be an integer >= 1, got 0"):
+    with pytest.raises(ValueError, match=r"history steps: must be an integer in 1\.\.100000, got 0"):
         history.set_budget(0, 10)
-    with pytest.raises(ValueError, match="history memory: must be a size >= 0"):
+    with pytest.raises(ValueError, match=r"history memory: must be a size in 0\.\.1048576 MB"):
         history.set_budget(5, float("nan"))
 
 
@@ -83,7 +83,7 @@ def test_a_drag_costs_the_values_it_changed_and_the_budget_holds_on_real_data(za
     session.redo()
     np.testing.assert_array_equal(session.scene.points, after)
     session.params.history_steps = 0
-    with pytest.raises(CageError, match="history steps: must be an integer >= 1"):
+    with pytest.raises(CageError, match="history steps: must be an integer in 1..100000"):
         session.apply_history_budget()
 
 
@@ -100,7 +100,7 @@ def test_crowdcage_edit_takes_the_budget_from_options_and_environment(zara02, tm
     assert main(["edit", str(scene_path), str(script), "-o", str(out), "--history-steps", "2"]) == 0
     assert main(["edit", str(scene_path), str(script), "-o", str(tmp_path / "x.crowd"),
                  "--history-steps", "0"]) == 1
-    assert "history steps: must be an integer >= 1, got 0" in capsys.readouterr().err
+    assert "history steps: must be an integer in 1..100000, got 0" in capsys.readouterr().err
     monkeypatch.setenv("CROWDCAGE_HISTORY_MB", "lots")
     assert main(["edit", str(scene_path), str(script), "-o", str(tmp_path / "y.crowd")]) == 1
     assert "CROWDCAGE_HISTORY_MB: expected a number, got 'lots'" in capsys.readouterr().err

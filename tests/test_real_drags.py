@@ -19,7 +19,8 @@ from conftest import TRAJECTORIES
 from crowdcage_app.edit.quality import spatial_residuals
 from crowdcage_app.edit.script import ScriptError, check_script, run_script
 from crowdcage_app.edit.session import EditSession
-from crowdcage_app.edit.spatial_edit import EditError, landing_summary, signed_areas
+from crowdcage_app.edit.frame_bounds import landing_summary, signed_areas
+from crowdcage_app.edit.handles import EditError
 from crowdcage_app.geometry.cage_build import CageError
 from crowdcage_app.geometry.mvc import mean_value_coordinates
 from crowdcage_app.scene.fileformat import load_scene, save_scene
@@ -533,3 +534,12 @@ def test_a_plain_drag_after_a_local_one_starts_where_the_cage_is(scenes):
     np.testing.assert_allclose(gesture.values(still), gesture.values_now, atol=1e-6)
     np.testing.assert_allclose(gesture.mesh(still), session.cage(cage_id).current_vertices,
                                atol=1e-6)
+
+
+def test_an_amplification_bound_below_one_is_refused(scenes):
+    session = EditSession(scenes("zara02"))
+    cage_id = session.lasso(CASES["zara02"][2])
+    session.params.max_amplification = 0.5
+    with pytest.raises(EditError, match=r"max_amplification: must be a number >= 1 \(inf: "
+                                        r"no bound\), got 0.5"):
+        session.drag(cage_id, [{"point": [-2.0, -4.0], "to": [-1.0, -3.0]}])

@@ -2,7 +2,7 @@
 
 :func:`avoid_collisions` and :func:`resolve_cage_overlap` never change the scene: they
 return new ``points (P, 2)`` and ``times (P,)`` and a JSON-able report, and the session
-turns them into one undoable step (:class:`ReplacePaths`).  The algorithm lives in
+turns them into one undoable step (:class:`~crowdcage_app.edit.commands.ReplacePaths`).  The algorithm lives in
 :mod:`crowdcage_app.solve.collision_resolve` (relaxation) and
 :mod:`crowdcage_app.solve.collision_detect` (detection).
 
@@ -21,13 +21,12 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from ..scene.model import Cage, Scene
+from ..scene.model import Scene
 from ..solve.collision_detect import Collisions, CollisionError, ObstacleField, expand_ranges
 from ..solve.collision_resolve import (CLEARED, NONE, SPATIAL, STRATEGIES, TEMPORAL, YIELD,
                                        RelaxLog, RelaxParams, relax)
-from .history import Command
 
-__all__ = ["Cancelled", "CollisionError", "ReplacePaths", "avoid_collisions",
+__all__ = ["Cancelled", "CollisionError", "avoid_collisions",
            "bench_collisions", "resolve_cage_overlap"]
 
 _OUTCOME = {SPATIAL: "spatial", TEMPORAL: "temporal", NONE: "none", CLEARED: "cleared",
@@ -38,44 +37,6 @@ KEEP = ("original", "merged")
 
 class Cancelled(Exception):
     """``cancel()`` returned True: the work stopped and nothing changed."""
-
-
-class ReplacePaths(Command):
-    """New path points and times for the whole scene, and optionally new cages: one step.
-
-    Parameters
-    ----------
-    label : str
-    before, after : ((P, 2) float64, (P,) float64)
-        Points and times.
-    cages : (list of Cage, list of Cage), optional
-        The cage list before and after (the stale cages rebuilt around the moved
-        points), so that undo restores both in one step.
-    """
-
-    def __init__(self, label: str, before: tuple[np.ndarray, np.ndarray],
-                 after: tuple[np.ndarray, np.ndarray],
-                 cages: tuple[list[Cage], list[Cage]] | None = None) -> None:
-        self.label = label
-        self.before = (before[0].copy(), before[1].copy())
-        self.after = (after[0].copy(), after[1].copy())
-        self.cages = None if cages is None else (list(cages[0]), list(cages[1]))
-
-    def _set(self, scene: Scene, values: tuple[np.ndarray, np.ndarray],
-             cages: list[Cage] | None) -> None:
-        scene.points = values[0].copy()
-        scene.times = values[1].copy()
-        scene.notify("points")
-        scene.notify("times")
-        if cages is not None:
-            scene.cages = list(cages)
-            scene.notify("cages")
-
-    def do(self, scene: Scene) -> None:
-        self._set(scene, self.after, None if self.cages is None else self.cages[1])
-
-    def undo(self, scene: Scene) -> None:
-        self._set(scene, self.before, None if self.cages is None else self.cages[0])
 
 
 def avoid_collisions(scene: Scene, radius: float, max_iterations: int = 50,

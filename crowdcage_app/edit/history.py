@@ -22,6 +22,8 @@ from ..scene.events import Signal
 #: Default budget: undo steps, and bytes of arrays held by the history alone.
 MAX_STEPS = 200
 MAX_BYTES = 1 << 30
+#: The largest budget accepted (a number past this is a typo, not a wish).
+STEPS_LIMIT, BYTES_LIMIT = 100_000, 1 << 40
 
 
 class Command:
@@ -60,10 +62,14 @@ class History:
         ValueError
             A budget out of range (one line naming it).
         """
-        if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
-            raise ValueError(f"history steps: must be an integer >= 1, got {max_steps!r}")
-        if not (isinstance(max_bytes, (int, float)) and np.isfinite(max_bytes) and max_bytes >= 0):
-            raise ValueError(f"history memory: must be a size >= 0, got {max_bytes!r}")
+        if (isinstance(max_steps, bool) or not isinstance(max_steps, int)
+                or not 1 <= max_steps <= STEPS_LIMIT):
+            raise ValueError(f"history steps: must be an integer in 1..{STEPS_LIMIT}, "
+                             f"got {max_steps!r}")
+        if not (isinstance(max_bytes, (int, float)) and np.isfinite(max_bytes)
+                and 0 <= max_bytes <= BYTES_LIMIT):
+            raise ValueError(f"history memory: must be a size in 0..{BYTES_LIMIT // 2**20} MB, "
+                             f"got {max_bytes!r} bytes")
         self.max_steps, self.max_bytes = max_steps, int(max_bytes)
         self._trim()
 
@@ -83,29 +89,22 @@ class History:
     @property
     def nbytes(self) -> int:
         """Bytes of the arrays the undo and redo steps hold that the scene does not."""
+        return self._held_bytes(self._done + self._undone)
+
+    def _held_bytes(self, commands: list[Command]) -> int:
         in_scene = {id(a) for a in _arrays(self.scene)}
-        seen: dict[int, int] = {}
-        for command in self._done + self._undone:
-            for a in _arrays(command):
-                if id(a) not in in_scene:
-                    seen[id(a)] = a.nbytes
-        return sum(seen.values())
+        held = {id(a): a.nbytes for c in commands for a in _arrays(c) if id(a) not in in_scene}
+        return sum(held.values())
 
     def _trim(self) -> None:
         """Drop the oldest undo steps while over the budget (never the newest one)."""
         drop = max(0, len(self._done) - self.max_steps)
-        while len(self._done) - drop > 1 and self._over_bytes(drop):
+        while (len(self._done) - drop > 1
+               and self._held_bytes(self._done[drop:] + self._undone) > self.max_bytes):
             drop += 1
         if drop:
             del self._done[:drop]
             self.trimmed += drop
-
-    def _over_bytes(self, drop: int) -> bool:
-        kept, self._done = self._done, self._done[drop:]
-        try:
-            return self.nbytes > self.max_bytes
-        finally:
-            self._done = kept
 
     def undo(self) -> bool:
         """Undo the last step; a no-op returning False when there is none."""

@@ -29,9 +29,13 @@ from ..geometry.cage_build import CageError, build_cage, cage_params, make_cage
 from ..geometry.tracks import track_locations, track_order
 from ..scene.model import Cage, Scene
 from ..solve.cage_terms import carried_points
+from .commands import (AttachClip, MoveCagePoints, ReplaceCages, ReplacePaths,
+                       ReplaceTrackRows)
 from .history import MAX_BYTES, MAX_STEPS, Command, History
 from .quality import changed_interactions
-from .spatial_edit import MAX_AMPLIFICATION, EditError, Handle, SpatialGesture
+from .frame_bounds import MAX_AMPLIFICATION
+from .handles import EditError, Handle
+from .spatial_edit import SpatialGesture
 from .temporal_edit import TemporalGesture
 
 Gesture = SpatialGesture | TemporalGesture
@@ -92,103 +96,6 @@ class Prepared:
     result: Any
     revision: int
     ends_drag: bool = True
-
-
-class ReplaceCages(Command):
-    """Swap the scene's cage list (cages are values: never mutated once built)."""
-
-    def __init__(self, label: str, before: list[Cage], after: list[Cage]) -> None:
-        self.label, self.before, self.after = label, list(before), list(after)
-
-    def do(self, scene: Scene) -> None:
-        scene.cages = list(self.after)
-        scene.notify("cages")
-
-    def undo(self, scene: Scene) -> None:
-        scene.cages = list(self.before)
-        scene.notify("cages")
-
-
-class ReplaceTrackRows(Command):
-    """Set the row order of the time-track view."""
-
-    label = "sort tracks"
-
-    def __init__(self, before: np.ndarray, after: np.ndarray) -> None:
-        self.before, self.after = before.copy(), after.copy()
-
-    def do(self, scene: Scene) -> None:
-        scene.track_rows = self.after.copy()
-        scene.notify("track_rows")
-
-    def undo(self, scene: Scene) -> None:
-        scene.track_rows = self.before.copy()
-        scene.notify("track_rows")
-
-
-class MoveCagePoints(Command):
-    """New values for a cage's enclosed points and its deformed mesh.
-
-    The commands of one gesture (its drag frames and the release) merge into one undo
-    step: the first keeps the values from before the gesture, the last the values after.
-    A command knows its gesture by number only: holding the gesture itself would keep
-    its solver and update matrix (hundreds of MB on a big crowd) for as long as the
-    step is in the history.
-    """
-
-    def __init__(self, label: str, gesture: int, field_name: str, indices: np.ndarray,
-                 before: np.ndarray, after: np.ndarray, cage_before: Cage, cage_after: Cage) -> None:
-        self.label, self.gesture, self.field_name, self.indices = label, gesture, field_name, indices
-        self.before, self.after = before, after
-        self.cage_before, self.cage_after = cage_before, cage_after
-
-    def _set(self, scene: Scene, values: np.ndarray, cage: Cage) -> None:
-        getattr(scene, self.field_name)[self.indices] = values
-        scene.cages = [cage if c.id == cage.id else c for c in scene.cages]
-        scene.notify(self.field_name)
-
-    def do(self, scene: Scene) -> None:
-        self._set(scene, self.after, self.cage_after)
-
-    def undo(self, scene: Scene) -> None:
-        self._set(scene, self.before, self.cage_before)
-
-    def merge(self, later: Command) -> bool:
-        if not (isinstance(later, MoveCagePoints) and later.gesture == self.gesture):
-            return False
-        self.after, self.cage_after, self.label = later.after, later.cage_after, later.label
-        return True
-
-
-class AttachClip(Command):
-    """Give a clip to characters, undoably: the scene's clip state before and after.
-
-    Parameters
-    ----------
-    before, after : tuple
-        ``(clips, clip_index, clip_phase)`` as :meth:`state` reads them.
-    """
-
-    label = "attach clip"
-
-    def __init__(self, before: tuple, after: tuple) -> None:
-        self.before, self.after = before, after
-
-    @staticmethod
-    def state(scene: Scene) -> tuple:
-        """``(clips, clip_index, clip_phase)`` of ``scene``, copied."""
-        return list(scene.clips), scene.clip_index.copy(), scene.clip_phase.copy()
-
-    @staticmethod
-    def _restore(scene: Scene, state: tuple) -> None:
-        scene.clips, scene.clip_index, scene.clip_phase = list(state[0]), state[1].copy(), state[2].copy()
-        scene.notify("clips")
-
-    def do(self, scene: Scene) -> None:
-        self._restore(scene, self.after)
-
-    def undo(self, scene: Scene) -> None:
-        self._restore(scene, self.before)
 
 
 def mouse_path(start: np.ndarray, targets: np.ndarray, frames: int) -> list[np.ndarray]:
@@ -613,7 +520,6 @@ class EditSession:
                                  strategy: str | None = None, progress: Any = None,
                                  cancel: Any = None) -> Prepared:
         """:meth:`avoid_collisions`, computed and not applied."""
-        from .collision_edit import ReplacePaths
         from .collision_edit import avoid_collisions as resolve
 
         revision = self.scene.revision
@@ -646,7 +552,7 @@ class EditSession:
                                 keep: str = "original", strategy: str | None = None,
                                 progress: Any = None, cancel: Any = None) -> Prepared:
         """:meth:`resolve_overlap`, computed and not applied."""
-        from .collision_edit import ReplacePaths, resolve_cage_overlap
+        from .collision_edit import resolve_cage_overlap
 
         revision = self.scene.revision
         scene = self.scene

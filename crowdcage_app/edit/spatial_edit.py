@@ -10,23 +10,15 @@ which is eq. (4) with the padding blend of section 4.2 applied to the edit so fa
 whole update is one ``(k, m) @ (m, 2)`` product
 (:class:`~crowdcage_app.solve.enclosed_update.EnclosedUpdate`).
 
-Beyond the paper, every frame the user sees is one the release keeps:
-
-- the user's handles and pins are hard (weight ``HARD_SCALE`` times ``wc``: they land
-  to about 1e-7 of the drag), the relative constraints of interactions cut by the
-  boundary keep the paper's ``wc``;
-- a solved frame whose boundary edges leave the snapback range is projected back into
-  it by the snapback itself (handles at full weight);
-- a frame is then cut back along the way from the last shown frame until its boundary
-  edges and the probed path segments (between consecutive enclosed points, all of
-  them up to ``PROBES``, else an even sample; ratios to their length at the start of
-  the gesture) are in the range, and no probed enclosed point moves more than
-  ``max_amplification`` (default 1.5) times the dragged handle's own move;
-- so the release finds the last frame in range and keeps it: the preview is the result.
-
-The paper's snapback bounds only the boundary edges.  Inside, the mean value
-coordinates can squash the mesh far more where no path runs (0.11 on zara02 against
-0.68 for the paths there), so the paths themselves are what the frames are checked on.
+Beyond the paper, every frame the user sees is one the release keeps: the user's
+handles and pins are hard (weight ``HARD_SCALE`` times ``wc``: they land to about 1e-7
+of the drag; the relative constraints of interactions cut by the boundary keep the
+paper's ``wc``), and each solved frame is cut back to the bounds of
+:mod:`crowdcage_app.edit.frame_bounds` (where a boundary edge stops it, the solve
+projected into the range by the snapback is tried too).  The release finds the last
+frame in range and keeps it: the preview is the result.  Where pins or relative
+constraints hold the crowd against a point handle, the handles get local controls
+(:mod:`crowdcage_app.solve.local_controls`).
 
 Interactions at the boundary follow the cage's ``boundary_interactions``
 (:data:`~crowdcage_app.geometry.cage_build.BOUNDARY_INTERACTIONS`): ``keep`` pins the
@@ -41,20 +33,20 @@ frames inside (the interactions still cut are kept).
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
 
 import numpy as np
-import shapely
 
 from ..geometry.mvc import mean_value_coordinates
-from ..scene.model import Cage, Scene, SceneError
+from ..scene.model import Cage, Scene
 from ..solve.arap import CageSolver, SolveError, reduced_basis
 from ..solve.cage_terms import (AffinePoints, cut_interactions, interaction_terms,
                                 relative_constraint_pins, rigid_interactions,
                                 touching_interactions)
 from ..solve.enclosed_update import EnclosedUpdate
 from ..solve.local_controls import LocalControls
-from ..solve.snapback import RATIO_TOL, SnapbackError, edge_ratios, polygon_edges, snapback
+from ..solve.snapback import SnapbackError, polygon_edges, snapback
+from .frame_bounds import MAX_AMPLIFICATION, FrameBounds
+from .handles import EditError, Handle, check_apart, check_inside, handle_row
 
 #: Gesture numbers, unique in the process: an undo step knows its gesture by number.
 GESTURE_NUMBERS = itertools.count(1)
@@ -64,15 +56,6 @@ HARD_SCALE = 1000.0
 #: the paper's wm): the crowd moves around the handle, not the cage around it.  Without
 #: it a boundary edge reached 2 first (students003 between two pins: 70% instead of 100%).
 BOUNDARY_STAY = 5.0
-#: Default bound: no probed point of a frame moves more than this times the dragged
-#: handle's own move.
-MAX_AMPLIFICATION = 1.5
-#: Most enclosed points probed for the amplification bound (an even sample beyond).
-PROBES = 4096
-#: Most enclosed points whose triangles the fold bound watches (an even sample beyond).
-FOLD_PROBES = 50000
-#: Steps shorter than this times the cage's median step are bounded as if that long.
-SHORT_STEP = 0.25
 #: A handle within this fraction of its drag from the target has landed.
 LANDED = 0.02
 #: Iterations the snapback may take to project one drag frame into range: a count, so
@@ -80,62 +63,6 @@ LANDED = 0.02
 PROJECTION_ITERATIONS = 300
 #: A safety net only: no projection of a frame takes longer than this.
 PROJECTION_SECONDS = 2.0
-#: Bisection steps of the cut back along the way from the last shown frame.
-_BISECTIONS = 12
-
-
-class EditError(SceneError):
-    """An edit cannot be carried out; the scene is unchanged."""
-
-
-@dataclass(frozen=True)
-class Handle:
-    """A user handle on a cage: a boundary ``vertex`` index or a ``point`` inside it.
-
-    ``to`` is the target for a dragged handle and None for a pin (which holds the
-    handle where it is now).
-    """
-
-    vertex: int | None = None
-    point: tuple[float, float] | None = None
-    to: tuple[float, float] | None = None
-
-    @classmethod
-    def parse(cls, spec: dict, dragged: bool) -> "Handle":
-        """From the script form ``{"vertex": 3, "to": [x, y]}`` or ``{"point": [x, y], ...}``."""
-        if not isinstance(spec, dict) or ("vertex" in spec) == ("point" in spec):
-            raise EditError(f"a handle needs exactly one of 'vertex' or 'point', got {spec!r}")
-        if dragged and "to" not in spec:
-            raise EditError(f"a dragged handle needs a target 'to', got {spec!r}")
-        to = _xy(spec["to"], "to") if dragged else None
-        if "vertex" in spec:
-            if not isinstance(spec["vertex"], int) or isinstance(spec["vertex"], bool):
-                raise EditError(f"handle vertex must be an integer index, got {spec['vertex']!r}")
-            return cls(vertex=spec["vertex"], to=to)
-        return cls(point=_xy(spec["point"], "point"), to=to)
-
-
-def handle_row(handle: Handle, boundary: np.ndarray, cage_id: str) -> np.ndarray:
-    """The handle as a ``(1, m)`` row over a cage's boundary vertices ``(m, 2)``.
-
-    A vertex is its unit row.  A point follows the cage as it is now: its mean value
-    coordinates w.r.t. the current boundary map a new boundary to its new place.
-    """
-    m = len(boundary)
-    if handle.vertex is not None:
-        if not 0 <= handle.vertex < m:
-            raise EditError(f"cage {cage_id!r} has vertices 0..{m - 1}, got vertex {handle.vertex}")
-        row = np.zeros((1, m))
-        row[0, handle.vertex] = 1.0
-        return row
-    return mean_value_coordinates(np.array([handle.point]), boundary)
-
-
-def _xy(value, name: str) -> tuple[float, float]:
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.shape != (2,) or not np.isfinite(arr).all():
-        raise EditError(f"handle {name!r} must be two finite numbers, got {value!r}")
-    return float(arr[0]), float(arr[1])
 
 
 class SpatialGesture:
@@ -185,12 +112,14 @@ class SpatialGesture:
                  max_amplification: float = MAX_AMPLIFICATION) -> None:
         if not dragged and not pinned:
             raise EditError(f"cage {cage.id!r}: a drag needs at least one handle")
+        if not (isinstance(max_amplification, (int, float)) and max_amplification >= 1):
+            raise EditError(f"max_amplification: must be a number >= 1 (inf: no bound), "
+                            f"got {max_amplification!r}")
         self.number = next(GESTURE_NUMBERS)
         self.cage = cage
-        self.max_amplification = float(max_amplification)
-        _check_inside(dragged, "handle", cage.current_boundary, cage.id)
-        _check_inside(pinned, "pin", cage.current_boundary, cage.id)
-        _check_apart(dragged + pinned, cage.current_boundary, cage.id)
+        check_inside(dragged, "handle", cage.current_boundary, cage.id)
+        check_inside(pinned, "pin", cage.current_boundary, cage.id)
+        check_apart(dragged + pinned, cage.current_boundary, cage.id)
         self.values_now = scene.points[cage.point_indices]
         self._edges = polygon_edges(len(cage.boundary))
         use, relative = self._interactions(scene)
@@ -218,7 +147,9 @@ class SpatialGesture:
                                      wc=weights["c"], wm=weights["m"], wb=weights["b"])
         except (SolveError, ValueError) as exc:
             raise EditError(f"cage {cage.id!r}: cannot set up the solve ({exc})") from None
-        self._set_up_bounds(scene.offsets, ratio)
+        self.bounds = FrameBounds(cage, scene.offsets, self.enclosed, self.values_now,
+                                  self.now, self.mesh, self.handles.take(slice(0, self.n_dragged)),
+                                  ratio, max_amplification, self.controls)
         self.solution = self.now.copy()
         self.limit: str | None = None
         self._started = False
@@ -268,70 +199,6 @@ class SpatialGesture:
             return AffinePoints(np.zeros((0, u)), np.zeros((0, 2)))
         m = len(self.cage.boundary)
         return AffinePoints(np.eye(u)[:m], np.zeros((m, 2)))
-
-    def _set_up_bounds(self, offsets: np.ndarray, ratio: tuple[float, float]) -> None:
-        """The probes of the amplification and path bounds, and the edge range.
-
-        A cage that begins the drag outside ``ratio`` (the range was narrowed since its
-        last edit) keeps the range widened to take it in: a frame that the release
-        would change is no honest preview, and the drag would be held from the start.
-        """
-        k = len(self.cage.point_indices)
-        self._probes = self.enclosed.take(np.arange(0, k, -(-k // PROBES)))
-        self._probes_now = self._probes(self.now)
-        self._segments, self._segment_now, self._segment_rest = self._probe_segments(offsets)
-        self._segment_vectors = self._segments(self.now)
-        # Folds count where paths run: triangles holding an enclosed point at rest (the
-        # mean value coordinates squash empty corners of a concave cage, harmlessly),
-        # and not folded before the drag (an old file).
-        cage = self.cage
-        rest = cage.mvc[::-(-k // FOLD_PROBES)] @ cage.boundary if k else np.zeros((0, 2))
-        # Points closer than a tenth of a boundary edge count once (dense paths at
-        # 30 fps give thousands a triangle).
-        cell = 0.1 * float(np.hypot(*np.diff(cage.boundary, axis=0).T).mean())
-        if len(rest) and cell > 0:
-            ij = np.floor((rest - rest.min(axis=0)) / cell).astype(np.int64)
-            _, first = np.unique(ij[:, 0] * (int(ij[:, 1].max()) + 1) + ij[:, 1],
-                                 return_index=True)
-            rest = rest[first]
-        self._unfolded = (triangles_holding(cage.vertices, cage.triangles, rest)
-                          & (signed_areas(cage.current_vertices, cage.triangles) > 0))
-        self._jacobian_rows = self._bump_jacobians()
-        ratios = edge_ratios(self.now, self.cage.boundary, self._edges)
-        self.ratio = (min(float(ratio[0]), float(ratios.min())),
-                      max(float(ratio[1]), float(ratios.max())))
-
-    def _bump_jacobians(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """Gradient rows of the map at the enclosed points a bump reaches (up to
-        ``PROBES``): a bump may fold the crowd between two controls closer than a
-        mesh triangle, where neither the triangles nor a path segment would show it."""
-        if self.controls is None:
-            return None
-        near = np.flatnonzero(self.controls.reach(self.values_now))
-        near = near[::-(-len(near) // PROBES)] if len(near) else near
-        size = float(np.ptp(self.cage.current_boundary, axis=0).max())
-        return self.controls.gradient_rows(self.values_now[near], 1e-5 * size)
-
-    def _probe_segments(self, offsets: np.ndarray
-                        ) -> tuple[AffinePoints, np.ndarray, np.ndarray]:
-        """Up to ``PROBES`` path segments between consecutive enclosed points (even sample).
-
-        Returns their difference maps, their lengths now and the lengths their ratios
-        are taken to: their own, but at least ``SHORT_STEP`` times the median one.  A
-        walker standing or shuffling takes steps of a few centimetres, which the
-        padding's blend alone can halve (zara02: 2.4 cm steps to 0.4 cm) without any
-        visible change of speed; such steps may change by as many metres as a short
-        step may.  Segments of length zero are left out.
-        """
-        index = self.cage.point_indices
-        owner = np.searchsorted(offsets, index, side="right") - 1
-        pairs = np.flatnonzero((index[1:] == index[:-1] + 1) & (owner[1:] == owner[:-1]))
-        pairs = pairs[::-(-len(pairs) // PROBES)] if len(pairs) else pairs
-        length = np.hypot(*(self.values_now[pairs + 1] - self.values_now[pairs]).T)
-        pairs, length = pairs[length > 0], length[length > 0]
-        floor = SHORT_STEP * float(np.median(length)) if len(length) else 0.0
-        return (self.enclosed.take(pairs + 1) - self.enclosed.take(pairs), length,
-                np.maximum(length, floor))
 
     def _local_controls(self, points: list[tuple[float, float]]) -> LocalControls | None:
         """Bumps around the point handles as they are now (None if none gets one).
@@ -441,9 +308,8 @@ class SpatialGesture:
         """The unknowns ``(u, 2)`` for dragged handle targets ``(h, 2)``, warm-started:
         the boundary, then the local controls' positions if there are any.
 
-        The frame is the ARAP solve, projected into the edge-ratio range and cut back to
-        the amplification bound (see the module docstring); ``limit`` says which bound
-        held it.  ``bounded=False`` gives the bare ARAP solve, as the paper's drag does
+        The frame is the ARAP solve cut back to the bounds (see the module docstring);
+        ``limit`` says which bound held it.  ``bounded=False`` gives the bare ARAP solve, as the paper's drag does
         (the benchmark's Table 2 figures).
         """
         targets = np.vstack([np.asarray(dragged_targets, dtype=np.float64).reshape(-1, 2),
@@ -458,29 +324,26 @@ class SpatialGesture:
             self.solution, self.limit = result.unknowns, None
             return self.solution
         targets = np.asarray(dragged_targets, dtype=np.float64).reshape(-1, 2)
-        frame, self.limit = self._cut_back(self.solution, result.unknowns)
-        if self.limit is not None and self._project and not self._in_range(result.unknowns):
+        frame, self.limit = self.bounds.cut_back(self.solution, result.unknowns)
+        if (self.limit is not None and self._project
+                and not self.bounds.in_range(result.unknowns)):
             # The snapback's projection may get further; it may also land somewhere the
             # way to it breaks a path bound at once, so the frame that gets closer wins.
-            projected, limit = self._cut_back(self.solution, self._projected(result.unknowns))
+            projected, limit = self.bounds.cut_back(self.solution,
+                                                    self._projected(result.unknowns))
             if self._miss(projected, targets) < self._miss(frame, targets):
                 frame, self.limit = projected, limit or "edge ratio"
         self.solution = frame
         return self.solution
 
+    @property
+    def ratio(self) -> tuple[float, float]:
+        """The edge-ratio range the frames keep (see :class:`FrameBounds`)."""
+        return self.bounds.ratio
+
     def _miss(self, unknowns: np.ndarray, targets: np.ndarray) -> float:
         """The largest distance of a dragged handle from its target."""
         return float(np.hypot(*(self._dragged_points(unknowns) - targets).T).max(initial=0.0))
-
-    def _within(self, ratios: np.ndarray) -> bool:
-        """All ``ratios`` in the gesture's range, to the snapback's tolerance."""
-        # The snapback's own tolerance: a frame it accepts is one the release keeps.
-        return bool(ratios.min(initial=1.0) >= self.ratio[0] * (1 - RATIO_TOL)
-                    and ratios.max(initial=1.0) <= self.ratio[1] * (1 + RATIO_TOL))
-
-    def _in_range(self, boundary: np.ndarray) -> bool:
-        """Every boundary edge of the unknowns in range."""
-        return self._within(edge_ratios(boundary, self.cage.boundary, self._edges))
 
     def _projected(self, boundary: np.ndarray) -> np.ndarray:
         """The snapback of a solved boundary, handles at full weight (or it as it is)."""
@@ -495,54 +358,6 @@ class SpatialGesture:
             self._project = False
             return boundary
         return np.asarray(projected, dtype=np.float64)
-
-    def _violation(self, boundary: np.ndarray) -> str | None:
-        """The first bound a boundary ``(m, 2)`` breaks (see :attr:`limit`), or None."""
-        if not self._in_range(boundary):
-            return "edge ratio"
-        # Lengths alone miss a cage turned inside out: a triangle with paths in it that
-        # flips, or a path segment that turns back, is a fold.
-        if (signed_areas(self.mesh(boundary), self.cage.triangles)[self._unfolded] <= 0).any():
-            return "fold"
-        segments = self._segments(boundary)
-        if (np.einsum("ij,ij->i", segments, self._segment_vectors) <= 0).any():
-            return "fold"
-        if self._jacobian_rows is not None:
-            change = boundary - self.now
-            gx, gy = self._jacobian_rows[0] @ change, self._jacobian_rows[1] @ change
-            if ((1 + gx[:, 0]) * (1 + gy[:, 1]) - gy[:, 0] * gx[:, 1] <= 0).any():
-                return "fold"
-        # A segment's length may change by as much as the ratio range allows of the
-        # length its ratio is taken to (its own, or the floor for very short steps).
-        change = (np.hypot(*segments.T) - self._segment_now) / self._segment_rest
-        if not self._within(1.0 + change):
-            return "path stretch"
-        if self.n_dragged:
-            moved = np.hypot(*(self._dragged_points(boundary) - self.dragged_start).T).max()
-            probes = np.hypot(*(self._probes(boundary) - self._probes_now).T).max()
-            if probes > self.max_amplification * moved + 1e-9 * (1.0 + moved):
-                return "amplification"
-        return None
-
-    def _cut_back(self, shown: np.ndarray, candidate: np.ndarray
-                  ) -> tuple[np.ndarray, str | None]:
-        """The farthest boundary from ``shown`` towards ``candidate`` within the bounds.
-
-        ``shown`` (the last frame, or the cage as it is) is within them; they are checked
-        at ``shown + f (candidate - shown)`` by bisection on ``f``.  Returns the boundary
-        and the bound ``candidate`` breaks (None when it breaks none).
-        """
-        limit = self._violation(candidate)
-        if limit is None:
-            return candidate, None
-        low, high = 0.0, 1.0
-        for _ in range(_BISECTIONS):
-            mid = 0.5 * (low + high)
-            if self._violation(shown + mid * (candidate - shown)) is None:
-                low = mid
-            else:
-                high = mid
-        return shown + low * (candidate - shown), limit
 
     def snapback(self, ratio: tuple[float, float], dragged_scale: float = 1.0) -> np.ndarray:
         """Release: pull every boundary edge's length ratio into ``ratio``.
@@ -607,98 +422,3 @@ class SpatialGesture:
         mesh = self.cage.current_vertices + self._mesh_rows @ (unknowns - self.now)
         mesh[:m] = unknowns[:m]        # the boundary is the unknowns, bit for bit
         return mesh
-
-
-def signed_areas(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """Signed areas ``(t,)`` of triangles ``(t, 3)`` over ``vertices (n, 2)``
-    (positive counter-clockwise)."""
-    a, b, c = vertices[triangles[:, 0]], vertices[triangles[:, 1]], vertices[triangles[:, 2]]
-    return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1])
-                  - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1]))
-
-
-def triangles_holding(vertices: np.ndarray, triangles: np.ndarray, points: np.ndarray,
-                      block: int = 32) -> np.ndarray:
-    """Which triangles hold at least one of ``points``: ``(t,)`` bool.
-
-    Parameters
-    ----------
-    vertices : (n, 2) float64
-    triangles : (t, 3) int64
-    points : (p, 2) float64
-
-    Barycentric tests over blocks of triangles: large numpy products, which let the
-    editor's UI thread run while a drag is set up (a spatial index held it 40 ms).
-    """
-    a, b, c = (vertices[triangles[:, k]] for k in range(3))
-    ab, ac = b - a, c - a
-    det = ab[:, 0] * ac[:, 1] - ab[:, 1] * ac[:, 0]
-    hit = np.zeros(len(triangles), dtype=bool)
-    for first in range(0, len(triangles), block):
-        s = slice(first, first + block)
-        px = points[:, 0, None] - a[None, s, 0]                     # (p, block)
-        py = points[:, 1, None] - a[None, s, 1]
-        u = (px * ac[None, s, 1] - py * ac[None, s, 0]) / det[None, s]
-        v = (py * ab[None, s, 0] - px * ab[None, s, 1]) / det[None, s]
-        inside = (u >= -1e-12) & (v >= -1e-12) & (u + v <= 1 + 1e-12)
-        hit[s] = inside.any(axis=0)
-    return hit
-
-
-def _check_apart(handles: list[Handle], boundary: np.ndarray, cage_id: str) -> None:
-    """Refuse two handles or pins at one place (closer than 1e-3 of the cage): they
-    would ask one point to be in two places, or hold it with no room to move."""
-    where = np.array([boundary[h.vertex] if h.vertex is not None and 0 <= h.vertex < len(boundary)
-                      else h.point if h.point is not None else (np.nan, np.nan)
-                      for h in handles], dtype=np.float64).reshape(-1, 2)
-    if len(where) < 2:
-        return
-    gap = np.hypot(*(where[:, None, :] - where[None, :, :]).transpose(2, 0, 1))
-    gap[np.diag_indices(len(where))] = np.inf
-    if np.nanmin(gap) < 1e-3 * float(np.ptp(boundary, axis=0).max()):
-        a, _ = np.unravel_index(np.nanargmin(gap), gap.shape)
-        x, y = where[a]
-        raise EditError(f"cage {cage_id!r}: two handles or pins at ({x:g}, {y:g}); "
-                        f"one place can be dragged or pinned, not both")
-
-
-def _check_inside(handles: list[Handle], kind: str, boundary: np.ndarray, cage_id: str) -> None:
-    """Refuse a point handle or pin outside the cage as it is now (one line)."""
-    points = [h.point for h in handles if h.point is not None]
-    if not points:
-        return
-    polygon = shapely.Polygon(boundary)
-    # Points on the boundary itself count as inside (a tolerance of 1e-9 of the cage).
-    size = float(np.ptp(boundary, axis=0).max())
-    inside = shapely.dwithin(polygon, shapely.points(np.array(points)), 1e-9 * size)
-    for point, ok in zip(points, inside):
-        if not ok:
-            raise EditError(f"{kind} point ({point[0]:g}, {point[1]:g}) is outside cage "
-                            f"{cage_id!r}; put it inside the cage or on its boundary")
-
-
-_LIMITS = {"edge ratio": "a cage edge at its ratio limit",
-           "fold": "the cage would fold over",
-           "pins": "the pins pull against the handle",
-           "path stretch": "a path stretched to the ratio limit",
-           "amplification": "points would outrun the handle"}
-
-
-def landing_summary(report: dict) -> str:
-    """One status line from a spatial release report (:meth:`EditSession.finish_drag`),
-    the most important first (a status bar cuts the end)."""
-    landing = report["landing"]
-    if landing["limit"] is None:
-        text = f"drag: landed ({landing['moved_m']:.2f} m)"
-    else:
-        text = (f"drag: held at {landing['fraction']:.0%} of {landing['asked_m']:.2f} m "
-                f"({_LIMITS[landing['limit']]})")
-        held = landing["held_by"]
-        if held["count"]:
-            x, y = held["centroid"]
-            text += (f"; {held['count']} points of interactions cut by the cage hold it, "
-                     f"around ({x:.1f}, {y:.1f}); relax them to let it go")
-    if "relaxed_interactions" in report:
-        text += (f"; {report['relaxed_interactions']} interactions relaxed, "
-                 f"{len(report['relaxed_changed'])} changed")
-    return text

@@ -18,7 +18,8 @@ from ..geometry.mvc import mean_value_coordinates
 from ..scene.model import Cage, Scene
 from ..solve.snapback import SnapbackError
 from ..solve.temporal import TemporalProblem, sync_rows, time_rows, track_points
-from .spatial_edit import GESTURE_NUMBERS, EditError, Handle, handle_row
+from .handles import EditError, Handle, handle_row
+from .spatial_edit import GESTURE_NUMBERS
 
 
 class TemporalGesture:

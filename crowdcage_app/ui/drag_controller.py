@@ -17,7 +17,7 @@ import numpy as np
 from PySide6 import QtCore
 
 from ..edit.session import mouse_path
-from ..edit.spatial_edit import landing_summary
+from ..edit.frame_bounds import landing_summary
 from .cage_item import Handle
 from .editor import Editor
 from .solver_thread import SolveResult, SolverThread

@@ -36,7 +36,7 @@ import numpy as np
 from PySide6 import QtCore
 
 from ..edit.session import EditSession
-from ..edit.spatial_edit import EditError
+from ..edit.handles import EditError
 from ..scene.model import SceneError
 
 

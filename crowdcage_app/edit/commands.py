@@ -1,0 +1,147 @@
+"""The undoable commands of an edit session (see :mod:`.history`).
+
+Each keeps only what it needs to undo and redo bit for bit: the values it changed, or
+the cage values (never mutated once built) it swaps.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..scene.model import Cage, Scene
+from .history import Command
+
+
+class ReplaceCages(Command):
+    """Swap the scene's cage list (cages are values: never mutated once built)."""
+
+    def __init__(self, label: str, before: list[Cage], after: list[Cage]) -> None:
+        self.label, self.before, self.after = label, list(before), list(after)
+
+    def do(self, scene: Scene) -> None:
+        scene.cages = list(self.after)
+        scene.notify("cages")
+
+    def undo(self, scene: Scene) -> None:
+        scene.cages = list(self.before)
+        scene.notify("cages")
+
+
+class ReplaceTrackRows(Command):
+    """Set the row order of the time-track view."""
+
+    label = "sort tracks"
+
+    def __init__(self, before: np.ndarray, after: np.ndarray) -> None:
+        self.before, self.after = before.copy(), after.copy()
+
+    def do(self, scene: Scene) -> None:
+        scene.track_rows = self.after.copy()
+        scene.notify("track_rows")
+
+    def undo(self, scene: Scene) -> None:
+        scene.track_rows = self.before.copy()
+        scene.notify("track_rows")
+
+
+class MoveCagePoints(Command):
+    """New values for a cage's enclosed points and its deformed mesh.
+
+    The commands of one gesture (its drag frames and the release) merge into one undo
+    step: the first keeps the values from before the gesture, the last the values after.
+    A command knows its gesture by number only: holding the gesture itself would keep
+    its solver and update matrix (hundreds of MB on a big crowd) for as long as the
+    step is in the history.
+    """
+
+    def __init__(self, label: str, gesture: int, field_name: str, indices: np.ndarray,
+                 before: np.ndarray, after: np.ndarray, cage_before: Cage, cage_after: Cage) -> None:
+        self.label, self.gesture, self.field_name, self.indices = label, gesture, field_name, indices
+        self.before, self.after = before, after
+        self.cage_before, self.cage_after = cage_before, cage_after
+
+    def _set(self, scene: Scene, values: np.ndarray, cage: Cage) -> None:
+        getattr(scene, self.field_name)[self.indices] = values
+        scene.cages = [cage if c.id == cage.id else c for c in scene.cages]
+        scene.notify(self.field_name)
+
+    def do(self, scene: Scene) -> None:
+        self._set(scene, self.after, self.cage_after)
+
+    def undo(self, scene: Scene) -> None:
+        self._set(scene, self.before, self.cage_before)
+
+    def merge(self, later: Command) -> bool:
+        if not (isinstance(later, MoveCagePoints) and later.gesture == self.gesture):
+            return False
+        self.after, self.cage_after, self.label = later.after, later.cage_after, later.label
+        return True
+
+
+class AttachClip(Command):
+    """Give a clip to characters, undoably: the scene's clip state before and after.
+
+    Parameters
+    ----------
+    before, after : tuple
+        ``(clips, clip_index, clip_phase)`` as :meth:`state` reads them.
+    """
+
+    label = "attach clip"
+
+    def __init__(self, before: tuple, after: tuple) -> None:
+        self.before, self.after = before, after
+
+    @staticmethod
+    def state(scene: Scene) -> tuple:
+        """``(clips, clip_index, clip_phase)`` of ``scene``, copied."""
+        return list(scene.clips), scene.clip_index.copy(), scene.clip_phase.copy()
+
+    @staticmethod
+    def _restore(scene: Scene, state: tuple) -> None:
+        scene.clips, scene.clip_index, scene.clip_phase = list(state[0]), state[1].copy(), state[2].copy()
+        scene.notify("clips")
+
+    def do(self, scene: Scene) -> None:
+        self._restore(scene, self.after)
+
+    def undo(self, scene: Scene) -> None:
+        self._restore(scene, self.before)
+
+
+class ReplacePaths(Command):
+    """New path points and times for the whole scene, and optionally new cages: one step.
+
+    Parameters
+    ----------
+    label : str
+    before, after : ((P, 2) float64, (P,) float64)
+        Points and times.
+    cages : (list of Cage, list of Cage), optional
+        The cage list before and after (the stale cages rebuilt around the moved
+        points), so that undo restores both in one step.
+    """
+
+    def __init__(self, label: str, before: tuple[np.ndarray, np.ndarray],
+                 after: tuple[np.ndarray, np.ndarray],
+                 cages: tuple[list[Cage], list[Cage]] | None = None) -> None:
+        self.label = label
+        self.before = (before[0].copy(), before[1].copy())
+        self.after = (after[0].copy(), after[1].copy())
+        self.cages = None if cages is None else (list(cages[0]), list(cages[1]))
+
+    def _set(self, scene: Scene, values: tuple[np.ndarray, np.ndarray],
+             cages: list[Cage] | None) -> None:
+        scene.points = values[0].copy()
+        scene.times = values[1].copy()
+        scene.notify("points")
+        scene.notify("times")
+        if cages is not None:
+            scene.cages = list(cages)
+            scene.notify("cages")
+
+    def do(self, scene: Scene) -> None:
+        self._set(scene, self.after, None if self.cages is None else self.cages[1])
+
+    def undo(self, scene: Scene) -> None:
+        self._set(scene, self.before, None if self.cages is None else self.cages[0])
