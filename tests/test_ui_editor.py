@@ -27,6 +27,7 @@ from crowdcage_app.scene.model import records_equal  # noqa: E402
 from crowdcage_app.scene.sampling import positions_at  # noqa: E402
 from crowdcage_app.ui.main_window import MainWindow  # noqa: E402
 from crowdcage_app.ui.script_runner import apply_script  # noqa: E402
+from crowdcage_app.ui.cage_item import INTERIOR, Handle as CageHandle  # noqa: E402
 from test_ui_widgets import click, move, press, release, to_pixel  # noqa: E402
 
 MARCH = SAMPLE_SCENES / "march.crowd"
@@ -489,6 +490,52 @@ def test_dragging_a_temporal_handle_moves_times_forward_only(window, qtbot):
     changed = np.flatnonzero(scene.times != before)
     assert len(changed) and np.isin(changed, scene.cages[0].point_indices).all()
     assert quality.time_monotonic(scene)
+
+
+def test_a_temporal_handle_between_pins_lands_under_the_cursor(window, qtbot):
+    """Issue 14: the dragged frame follows the mouse, the pinned frames and the tracks
+    far from the handle keep their times, and the status bar says it landed."""
+    scene, track = window.scene_data, window.track
+    temporal_lasso(window, qtbot)
+    before = scene.times.copy()
+    cage_id = scene.cages[0].id
+    layer = window.editor.layers["temporal"]
+    # The handle by a Pin tool click; the pins through the layer (as in the spatial test).
+    key(window, Key.Key_P)
+    click(track, to_pixel(track, 8.5, 12.0))
+    for pin in ((6.0, 12.0), (11.0, 12.0)):
+        layer.add_interior(cage_id, pin)
+        layer.toggle_pin(cage_id, CageHandle(INTERIOR, len(layer.handles[cage_id].interior_pinned) - 1))
+    item = layer.items[cage_id]
+    handle = item.interior_points[0].copy()
+    assert handle == pytest.approx((8.5, 12.0), abs=0.1)     # a pixel of rounding
+    key(window, Key.Key_V)
+    messages_seen = []
+    window.editor.message.connect(messages_seen.append)
+    start = to_pixel(track, *handle)
+    end = to_pixel(track, handle[0] + 1.0, handle[1])
+    move(track, start, buttons=QtCore.Qt.MouseButton.NoButton)
+    press(track, start)
+    for k in range(1, 11):
+        move(track, start + (end - start) * (k / 10))
+        if window.drags.active:
+            qtbot.waitUntil(lambda: window.drags.start is not None, timeout=30_000)
+        qtbot.wait(15)
+    release(track, end)
+    settle(window, qtbot)
+    assert window.session.history.labels() == ["lasso", "drag"]
+    dropped = track.getPlotItem().vb.mapSceneToView(track.mapToScene(end.toPoint())).x()
+    c = int(np.flatnonzero(scene.track_rows == 12)[0])
+    rows = slice(scene.offsets[c], scene.offsets[c + 1])
+    moved_to = float(np.interp(handle[0], before[rows], scene.times[rows]))
+    assert moved_to == pytest.approx(dropped, abs=0.02 * abs(dropped - handle[0]))
+    for t in (6.0, 11.0):
+        assert float(np.interp(t, before[rows], scene.times[rows])) == pytest.approx(t, abs=1e-6)
+    far = int(np.flatnonzero(scene.track_rows == 5)[0])
+    far_move = np.abs(scene.times - before)[scene.offsets[far]:scene.offsets[far + 1]].max()
+    assert far_move <= 1e-9, far_move
+    assert quality.time_monotonic(scene)
+    assert messages_seen[-1].startswith("drag: landed"), messages_seen[-1]
 
 
 @pytest.fixture

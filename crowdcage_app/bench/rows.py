@@ -285,7 +285,9 @@ def _temporal(scene: Scene, m: int, repeat: int) -> dict:
                                          float(boundary[latest, 1])]}]
     earliest = np.argsort(boundary[:, 0], kind="stable")[:2]
     gesture = session.begin_drag(cage_id, handles, [{"vertex": int(v)} for v in earliest])
-    gesture.solve(np.array([h["to"] for h in handles]))
+    # The paper's bare drag: the editor's frames keep the range, so its release has
+    # nothing to do.
+    gesture.solve(np.array([h["to"] for h in handles]), bounded=False)
     dragged = gesture.solution.copy()
     tau = session.params.interval_ratio
 

@@ -249,23 +249,29 @@ _LIMITS = {"edge ratio": "a cage edge at its ratio limit",
            "fold": "the cage would fold over",
            "pins": "the pins pull against the handle",
            "path stretch": "a path stretched to the ratio limit",
-           "amplification": "points would outrun the handle"}
+           "amplification": "points would outrun the handle",
+           "interval ratio": "a cage interval at its ratio limit",
+           "time order": "time would stop or run backwards"}
 
 
 def landing_summary(report: dict) -> str:
-    """One status line from a spatial release report (:meth:`EditSession.finish_drag`),
-    the most important first (a status bar cuts the end)."""
+    """One status line from a release report (:meth:`EditSession.finish_drag`), the
+    most important first (a status bar cuts the end).  Spatial landings are in metres
+    (``asked_m``...), temporal ones in seconds (``asked_s``...)."""
     landing = report["landing"]
+    unit = "m" if "asked_m" in landing else "s"
     if landing["limit"] is None:
-        text = f"drag: landed ({landing['moved_m']:.2f} m)"
+        text = f"drag: landed ({landing['moved_' + unit]:.2f} {unit})"
     else:
-        text = (f"drag: held at {landing['fraction']:.0%} of {landing['asked_m']:.2f} m "
-                f"({_LIMITS[landing['limit']]})")
+        text = (f"drag: held at {landing['fraction']:.0%} of {landing['asked_' + unit]:.2f} "
+                f"{unit} ({_LIMITS[landing['limit']]})")
         held = landing["held_by"]
         if held["count"]:
             x, y = held["centroid"]
             text += (f"; {held['count']} points of interactions cut by the cage hold it, "
                      f"around ({x:.1f}, {y:.1f}); relax them to let it go")
+    if report.get("model") == "paper":
+        text += "; paper drag model"
     if "relaxed_interactions" in report:
         text += (f"; {report['relaxed_interactions']} interactions relaxed, "
                  f"{len(report['relaxed_changed'])} changed")

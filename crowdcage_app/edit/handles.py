@@ -16,6 +16,21 @@ class EditError(SceneError):
     """An edit cannot be carried out; the scene is unchanged."""
 
 
+#: How a drag treats its handles.  ``landing`` (the default): handles and pins are hard,
+#: point handles get local controls where something holds the crowd, and every frame
+#: keeps the snapback's range, so the release keeps the preview.  ``paper``: section 5
+#: as published, soft handles (weight ``wc``) over the boundary alone, frames
+#: unbounded, and a release that snaps back with the dragged handle's weight reduced.
+DRAG_MODELS = ("landing", "paper")
+
+
+def check_model(model: str) -> str:
+    """``model`` if it is one of :data:`DRAG_MODELS`, else an :class:`EditError`."""
+    if model not in DRAG_MODELS:
+        raise EditError(f"drag model must be one of {', '.join(DRAG_MODELS)}, got {model!r}")
+    return model
+
+
 @dataclass(frozen=True)
 class Handle:
     """A user handle on a cage: a boundary ``vertex`` index or a ``point`` inside it.

@@ -27,7 +27,7 @@ class ScriptError(SceneError):
 # op name -> (required fields, optional fields)
 OPS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "lasso": (("polygon",), ("id", "space", "margin", "max_vertices", "boundary_interactions")),
-    "drag": (("cage", "handles"), ("pins",)),
+    "drag": (("cage", "handles"), ("pins", "model")),
     "release": (("cage",), ()),
     "cut": (("cage", "line"), ("ids",)),
     "merge": (("cages",), ("id",)),
@@ -78,7 +78,8 @@ def _apply(session: EditSession, op: dict[str, Any]) -> Any:
                              cage_id=op.get("id"),
                              boundary_interactions=op.get("boundary_interactions"))
     if name == "drag":
-        return session.drag(op["cage"], op["handles"], op.get("pins", ()))
+        return session.drag(op["cage"], op["handles"], op.get("pins", ()),
+                            model=op.get("model"))
     if name == "release":
         return session.release(op["cage"])
     if name == "cut":

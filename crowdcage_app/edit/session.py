@@ -34,7 +34,7 @@ from .commands import (AttachClip, MoveCagePoints, ReplaceCages, ReplacePaths,
 from .history import MAX_BYTES, MAX_STEPS, Command, History
 from .quality import changed_interactions
 from .frame_bounds import MAX_AMPLIFICATION
-from .handles import EditError, Handle
+from .handles import DRAG_MODELS, EditError, Handle, check_model
 from .spatial_edit import SpatialGesture
 from .temporal_edit import TemporalGesture
 
@@ -58,6 +58,7 @@ class EditParams:
     collision_strategy: str = "auto"      # "auto" (walkers may wait), "spatial", "temporal"
     boundary_interactions: str = Cage.BOUNDARY_INTERACTIONS[0]   # new spatial cages
     max_amplification: float = MAX_AMPLIFICATION   # no point of a frame moves more x the handle
+    drag_model: str = DRAG_MODELS[0]      # "landing" (hard handles, bounded frames) or "paper"
     history_steps: int = MAX_STEPS        # undo steps kept
     history_mb: float = MAX_BYTES / 2**20  # memory the undo steps may hold beyond the scene
 
@@ -370,8 +371,11 @@ class EditSession:
 
     # -- dragging -----------------------------------------------------------------------
     def begin_drag(self, cage_id: str, handles: Sequence[dict],
-                   pins: Sequence[dict] = ()) -> Gesture:
+                   pins: Sequence[dict] = (), model: str | None = None) -> Gesture:
         """Start a gesture on a cage: parse handles (script form) and precompute the solve.
+
+        ``model`` is one of :data:`~crowdcage_app.edit.handles.DRAG_MODELS` (default
+        :attr:`EditParams.drag_model`).
 
         Nothing changes until :meth:`apply_drag`.  The GUI's solver thread calls the
         returned gesture's ``solve`` itself and ends the drag through :meth:`finish_drag`,
@@ -380,12 +384,14 @@ class EditSession:
         cage = self.cage(cage_id)
         dragged = [Handle.parse(h, dragged=True) for h in handles]
         pinned = [Handle.parse(p, dragged=False) for p in pins]
+        model = check_model(self.params.drag_model if model is None else model)
         if cage.space == "spatial":
             gesture: Gesture = SpatialGesture(self.scene, cage, dragged, pinned, self.params.weights,
-                                              self.params.edge_ratio, self.params.max_amplification)
+                                              self.params.edge_ratio, self.params.max_amplification,
+                                              model)
         else:
             gesture = TemporalGesture(self.scene, cage, dragged, pinned, self.params.weights,
-                                      self.params.interval_ratio)
+                                      self.params.interval_ratio, model)
         self._gesture = gesture
         return gesture
 
@@ -409,13 +415,14 @@ class EditSession:
             merge=True)
 
     def drag(self, cage_id: str, handles: Sequence[dict], pins: Sequence[dict] = (),
-             frames: int = 10) -> dict[str, float]:
+             frames: int = 10, model: str | None = None) -> dict[str, float]:
         """Drag handles to their targets, as ``frames`` mouse moves; returns timings.
 
         Each frame runs the warm-started ARAP iterations, as the editor does while the
         mouse moves; the result lands in the scene as one undo step with the release.
+        ``model``: as in :meth:`begin_drag`.
         """
-        gesture = self.begin_drag(cage_id, handles, pins)
+        gesture = self.begin_drag(cage_id, handles, pins, model)
         targets = np.array([Handle.parse(h, dragged=True).to for h in handles]).reshape(-1, 2)
         start = time.perf_counter()
         for moved in mouse_path(gesture.dragged_start, targets, frames):
@@ -436,8 +443,10 @@ class EditSession:
         """Commit a gesture's last frame, merged into its undo step; returns a report.
 
         ``snap``: the release, which snaps back into the ratio range and closes the
-        gesture; the report has ``snapback_ms``, ``method``, the ratio range and, for
-        spatial cages, where the handles landed (:meth:`_spatial_release_report`).
+        gesture; the report has ``snapback_ms``, ``method``, the ratio range, the drag
+        ``model``, where the handles landed (``landing``, the gesture's :meth:`landing`)
+        and for spatial cages what happened at the boundary
+        (:meth:`_spatial_release_report`).
         Without it the frame is committed as it is and the gesture stays open (an edit
         script's drag op before its release op).  The editor's solver thread and
         :meth:`release` both end drags here.
@@ -456,15 +465,15 @@ class EditSession:
         result = gesture.snap_result
         out = {"snapback_ms": snapback_ms, "method": result.method,
                ("edge_ratio_range" if spatial else "interval_ratio_range"):
-                   [result.ratio_min, result.ratio_max]}
+                   [result.ratio_min, result.ratio_max],
+               "model": gesture.model, "landing": gesture.landing()}
         if spatial:
             out.update(self._spatial_release_report(gesture))
         return out
 
     def _spatial_release_report(self, gesture: SpatialGesture) -> dict[str, Any]:
         """Where the handles landed and, for ``relax``, the left-out interactions that changed."""
-        report: dict[str, Any] = {"landing": gesture.landing(),
-                                  "boundary_interactions": gesture.mode,
+        report: dict[str, Any] = {"boundary_interactions": gesture.mode,
                                   "cut_interactions": int(len(gesture.cut))}
         if gesture.mode == "relax":
             before = self.scene.points.copy()

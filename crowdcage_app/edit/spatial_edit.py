@@ -46,7 +46,7 @@ from ..solve.enclosed_update import EnclosedUpdate
 from ..solve.local_controls import LocalControls
 from ..solve.snapback import SnapbackError, polygon_edges, snapback
 from .frame_bounds import MAX_AMPLIFICATION, FrameBounds
-from .handles import EditError, Handle, check_apart, check_inside, handle_row
+from .handles import EditError, Handle, check_apart, check_inside, check_model, handle_row
 
 #: Gesture numbers, unique in the process: an undo step knows its gesture by number.
 GESTURE_NUMBERS = itertools.count(1)
@@ -56,6 +56,8 @@ HARD_SCALE = 1000.0
 #: the paper's wm): the crowd moves around the handle, not the cage around it.  Without
 #: it a boundary edge reached 2 first (students003 between two pins: 70% instead of 100%).
 BOUNDARY_STAY = 5.0
+#: The paper's release lowers the dragged handles' weight by this factor (``paper`` model).
+PAPER_DRAGGED_SCALE = 0.1
 #: A handle within this fraction of its drag from the target has landed.
 LANDED = 0.02
 #: Iterations the snapback may take to project one drag frame into range: a count, so
@@ -85,6 +87,8 @@ class SpatialGesture:
         No probed enclosed point of a frame moves more than this times the dragged
         handle's own move (``inf``: no bound).  The default forbids swinging a group
         about a pin farther than 1.5 times the handle's distance from it.
+    model : str
+        One of :data:`~crowdcage_app.edit.handles.DRAG_MODELS`.
 
     Attributes
     ----------
@@ -109,12 +113,13 @@ class SpatialGesture:
 
     def __init__(self, scene: Scene, cage: Cage, dragged: list[Handle], pinned: list[Handle],
                  weights: dict[str, float], ratio: tuple[float, float] = (0.5, 2.0),
-                 max_amplification: float = MAX_AMPLIFICATION) -> None:
+                 max_amplification: float = MAX_AMPLIFICATION, model: str = "landing") -> None:
         if not dragged and not pinned:
             raise EditError(f"cage {cage.id!r}: a drag needs at least one handle")
         if not (isinstance(max_amplification, (int, float)) and max_amplification >= 1):
             raise EditError(f"max_amplification: must be a number >= 1 (inf: no bound), "
                             f"got {max_amplification!r}")
+        self.model = check_model(model)
         self.number = next(GESTURE_NUMBERS)
         self.cage = cage
         check_inside(dragged, "handle", cage.current_boundary, cage.id)
@@ -126,7 +131,8 @@ class SpatialGesture:
         # Local controls where something inside holds the crowd against a point handle.
         points = [h.point for h in dragged + pinned if h.point is not None]
         held = bool(pinned) or len(relative) > 0
-        self.controls = self._local_controls(points) if points and held else None
+        landing = self.model == "landing"
+        self.controls = self._local_controls(points) if points and held and landing else None
         self._set_up_unknowns()
         self.enclosed = EnclosedUpdate(self._point_rows(), cage.padding, self.values_now,
                                        self.now)
@@ -135,7 +141,8 @@ class SpatialGesture:
             scene.points, scene.offsets, cage.point_indices, self.enclosed, inter.a[use],
             inter.i[use], inter.b[use], inter.j[use], inter.c[use], inter.d[use])
         self._set_up_handles(dragged, pinned, relative)
-        handle_weights = np.r_[np.full(len(dragged) + len(pinned), weights["c"] * HARD_SCALE),
+        hard = HARD_SCALE if landing else 1.0
+        handle_weights = np.r_[np.full(len(dragged) + len(pinned), weights["c"] * hard),
                                np.full(len(relative), weights["c"]),
                                np.full(len(self.handles.rows) - len(dragged) - len(pinned)
                                        - len(relative), BOUNDARY_STAY)]
@@ -320,7 +327,7 @@ class SpatialGesture:
         except SolveError as exc:
             raise EditError(f"cage {self.cage.id!r}: solve failed ({exc}); scene unchanged") from None
         self._started = True
-        if not bounded:
+        if not bounded or self.model == "paper":
             self.solution, self.limit = result.unknowns, None
             return self.solution
         targets = np.asarray(dragged_targets, dtype=np.float64).reshape(-1, 2)
@@ -359,13 +366,17 @@ class SpatialGesture:
             return boundary
         return np.asarray(projected, dtype=np.float64)
 
-    def snapback(self, ratio: tuple[float, float], dragged_scale: float = 1.0) -> np.ndarray:
+    def snapback(self, ratio: tuple[float, float], dragged_scale: float | None = None
+                 ) -> np.ndarray:
         """Release: pull every boundary edge's length ratio into ``ratio``.
 
         Frames are kept in range while dragging, so with the same range this keeps the
         last frame (method ``"unchanged"``).  ``dragged_scale`` scales the dragged
-        handles' weight (the paper lowers it to 0.1 so that the cage may leave them).
+        handles' weight; default 1, and ``PAPER_DRAGGED_SCALE`` for the ``paper`` model
+        (which lowers it so that the cage may leave them).
         """
+        if dragged_scale is None:
+            dragged_scale = 1.0 if self.model == "landing" else PAPER_DRAGGED_SCALE
         scale = np.ones(len(self.handles.rows))
         scale[:self.n_dragged] = dragged_scale
         H, g, _ = self.solver.quadratic_form(scale)

@@ -79,6 +79,10 @@ from .smooth_constraints import SmoothConstraints
 from .snapback import SnapbackError
 
 _SOLVED = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+#: A rate this far below its floor counts as on it: the pairs' block bounds, which
+#: certify most pairs without evaluating them, are exact only to rounding, so a frame
+#: they passed could be found 1e-16 below by an exact evaluation later.
+ROUNDING = 1e-12
 #: A pair joins the QP when its rate is this far (times ``min_rate``) below the floor.
 #: Smaller violations are within the QP solvers' accuracy and the pull-back removes
 #: them; chasing them made every re-solve find new ones (1e-6: a warm Table 2 row e
@@ -326,6 +330,19 @@ class TemporalProblem:
         default 1% of the cage's time extent.
     max_iter : int
         OSQP iterations per solve; then Clarabel finishes it.
+    origin : (n,) float64, optional
+        Unknowns at which every constraint holds, from which the QP steps and to which
+        the pull-backs shrink; default the rest boundary times (``n = m``).  Given, the
+        unknowns are the boundary times and then ``n - m`` more (local controls), which
+        only handles, synchronisations and track points see.
+    handle_weights : (h,) float64, optional
+        Per-handle weights instead of ``wc`` for all.
+    hard : (h,) bool, optional
+        Handles that :meth:`solve` meets exactly (equality constraints); the snapback's
+        QP keeps them at their weights unless they are ``held``.
+    held : (h,) bool, optional
+        Handles the snapback keeps exactly too (pins): equality rows of its QP, and
+        its answers are put back onto them.  Their targets must hold at ``origin``.
 
     Attributes
     ----------
@@ -346,14 +363,20 @@ class TemporalProblem:
                  track: TrackPoints | None = None, wc: float = 100.0, wm: float = 20.0,
                  h_range: tuple[float, float] = (0.3, 3.0), active: int | None = None,
                  active_scale: float = 0.1, min_rate: float = 0.1,
-                 min_interval: float | None = None, max_iter: int = 2500) -> None:
+                 min_interval: float | None = None, max_iter: int = 2500,
+                 origin: np.ndarray | None = None, handle_weights: np.ndarray | None = None,
+                 hard: np.ndarray | None = None, held: np.ndarray | None = None) -> None:
         boundary = np.asarray(boundary, dtype=np.float64)
         if boundary.ndim != 2 or boundary.shape[1] != 2 or len(boundary) < 3:
             raise ValueError(f"boundary: expected shape (n, 2) with n >= 3, got {boundary.shape}")
         if not np.isfinite(boundary).all():
             raise ValueError("boundary: contains NaN or infinity")
-        self.u = u = boundary[:, 0].copy()
+        rest = boundary[:, 0].copy()
+        m = self.m = len(rest)
+        self.u = u = rest if origin is None else np.asarray(origin, dtype=np.float64).reshape(-1)
         n = self.n = len(u)
+        if n < m or not np.isfinite(u).all():
+            raise ValueError(f"origin: expected at least {m} finite unknowns, got {u.shape}")
         F = np.asarray(handle_rows, dtype=np.float64).reshape(-1, n)
         self._f0 = (np.zeros(len(F)) if handle_consts is None
                     else np.asarray(handle_consts, dtype=np.float64).reshape(len(F)))
@@ -371,23 +394,40 @@ class TemporalProblem:
             if not np.isfinite(a).all():
                 raise ValueError(f"{name}: contains NaN or infinity")
 
-        # Cyclic differences: (D u)_i = u_{i+1} - u_i.
-        self._D = np.roll(np.eye(n), 1, axis=1) - np.eye(n)
-        self._h = self._D @ u
-        weights = np.full(len(F), float(wc))
-        self._drag = _NormalEquations(self._D, self._h, F, weights, G, g, float(wm), u)
+        self._F = F
+        # Cyclic differences of the boundary, (D u)_i = u_{i+1} - u_i (nothing of the
+        # unknowns after it); h: the rest intervals.
+        self._D = np.hstack([np.roll(np.eye(m), 1, axis=1) - np.eye(m), np.zeros((m, n - m))])
+        self._h = self._D[:, :m] @ rest
+        self._rest = rest
+        if handle_weights is None:
+            weights = np.full(len(F), float(wc))
+        else:
+            weights = np.asarray(handle_weights, dtype=np.float64).reshape(len(F)).copy()
+            if not (np.isfinite(weights).all() and (weights >= 0).all()):
+                raise ValueError("handle_weights: must be finite and >= 0")
+        self._drag = _NormalEquations(self._D, self._h, F, weights, G, g, float(wm), u, hard)
+        held = np.zeros(len(F), dtype=bool) if held is None else np.asarray(held, dtype=bool)
+        self._held = held & (np.abs(F).max(axis=1, initial=0.0) > 0)
+        # Least-norm correction onto the held handles' targets: x + H r.
+        self._held_fix = np.linalg.pinv(F[self._held]) if self._held.any() else np.zeros((n, 0))
+        self._held_bound = np.zeros(int(self._held.sum()))
         if active is not None:
             weights[active] *= active_scale
         self._snap = _NormalEquations(self._D, self._h, F, weights, G, g, float(wm), u)
 
         # Interval bounds (module docstring): signed ratios, absolute for short ones.
-        extent = float(u.max() - u.min())
+        extent = float(rest.max() - rest.min())
         self.min_interval = 0.01 * extent if min_interval is None else float(min_interval)
         self._long = np.abs(self._h) >= self.min_interval
         self.lo = np.where(self._long, np.minimum(h_min * self._h, h_max * self._h),
                            -h_max * self.min_interval)
         self.hi = np.where(self._long, np.maximum(h_min * self._h, h_max * self._h),
                            h_max * self.min_interval)
+        # The origin's intervals: the pull-backs need every constraint to hold there, so
+        # an origin outside the range (the range narrowed since) widens it to take it in.
+        self._d0 = self._D @ u
+        self.lo, self.hi = np.minimum(self.lo, self._d0), np.maximum(self.hi, self._d0)
 
         # Monotonicity pairs: t_hat_q - t_hat_p = (R_q - R_p) u_hat + (C_q - C_p).
         if track is None:
@@ -424,6 +464,7 @@ class TemporalProblem:
         self._max_iter = int(max_iter)
         self._solver: osqp.OSQP | None = None
         self._solver_rows = -1
+        self._energy = self._snap          # whose quadratic form the OSQP problem has
 
     # -- drag (eq. 10) --------------------------------------------------------------
     def solve(self, targets: np.ndarray) -> np.ndarray:
@@ -440,9 +481,52 @@ class TemporalProblem:
         """
         return self._drag.solve(self._targets(targets))
 
+    def cut_back(self, start: np.ndarray, end: np.ndarray) -> tuple[np.ndarray, float]:
+        """The point of the segment from ``start`` to ``end`` nearest ``end`` at which every
+        constraint holds, and its fraction of the way.
+
+        Every constraint is affine in the unknowns, so along the segment each one holds
+        up to an exact fraction; only those broken at ``end`` can stop it.
+
+        Parameters
+        ----------
+        start : (n,) float64
+            Unknowns at which every constraint holds (the last frame).
+        end : (n,) float64
+
+        Returns
+        -------
+        x : (n,) float64
+        fraction : float
+            In [0, 1]; 1 when ``end`` holds already.
+        """
+        start, end = (np.asarray(a, dtype=np.float64).reshape(self.n) for a in (start, end))
+        d0, d1 = self._D @ start, self._D @ end
+        index, values = self._rates.below(end)
+        s0 = np.concatenate([d0 - self.lo, self.hi - d0, self._rates.values(start, index)])
+        s1 = np.concatenate([d1 - self.lo, self.hi - d1, values])
+        bad = s1 < 0
+        if not bad.any():
+            return end.copy(), 1.0
+        kept = float(np.clip(np.min(np.maximum(s0[bad], 0.0) / (s0[bad] - s1[bad])), 0.0, 1.0))
+        kept *= 1 - 1e-9          # a hair short of the limit: rounding cannot tip it over
+        return start + kept * (end - start), kept
+
+    def handle_times(self, x: np.ndarray) -> np.ndarray:
+        """``(h,)`` the handles' times at the unknowns ``x (n,)``."""
+        return self._F @ np.asarray(x, dtype=np.float64).reshape(self.n) + self._f0
+
+    def intervals_hold(self, x: np.ndarray) -> bool:
+        """Every boundary interval within its bounds at ``x (n,)``."""
+        return self._intervals_hold(np.asarray(x, dtype=np.float64).reshape(self.n))
+
+    def feasible(self, x: np.ndarray) -> bool:
+        """Every interval in range and every pair's rate at or above the floor at ``x``."""
+        return self._lowest(np.asarray(x, dtype=np.float64).reshape(self.n)) >= -ROUNDING
+
     # -- snapback (eq. 11) ----------------------------------------------------------
-    def snapback(self, targets: np.ndarray, start: np.ndarray | None = None
-                 ) -> tuple[np.ndarray, TemporalResult]:
+    def snapback(self, targets: np.ndarray, start: np.ndarray | None = None,
+                 energy: str = "snap") -> tuple[np.ndarray, TemporalResult]:
         """Boundary times within the interval range with time increasing on every track.
 
         Parameters
@@ -452,6 +536,10 @@ class TemporalProblem:
         start : (n,) float64, optional
             The dragged boundary times (default :meth:`solve` of ``targets``); returned
             unchanged when it already satisfies every constraint.
+        energy : {"snap", "drag"}
+            ``"snap"``: eq. (11), the active handle's weight reduced; ``"drag"``: eq. (10)
+            as it is, which projects a drag frame into the range with its handles at
+            full weight.
 
         Returns
         -------
@@ -464,19 +552,27 @@ class TemporalProblem:
             Neither OSQP nor Clarabel solved the QP; ``start`` is then what to keep.
         """
         t0 = time.perf_counter()
+        if energy not in ("snap", "drag"):
+            raise ValueError(f"energy: 'snap' or 'drag', got {energy!r}")
+        equations = self._snap if energy == "snap" else self._drag
+        if equations is not self._energy:
+            self._energy, self._solver_rows = equations, -1
         f = self._targets(targets)
+        bound = f[self._held] - self._F[self._held] @ self.u
+        if not np.array_equal(bound, self._held_bound):
+            self._held_bound, self._solver_rows = bound, -1
         if start is None:
             start = self._drag.solve(f)
         start = np.asarray(start, dtype=np.float64)
         if start.shape != (self.n,) or not np.isfinite(start).all():
             raise ValueError(f"start: expected {self.n} finite times, got shape {start.shape}")
         low = self._lowest(start)
-        if low >= 0:
+        if low >= -ROUNDING:
             return start.copy(), self._result(start, t0, "unchanged", low)
         # With the active handle's weight reduced the energy's own minimiser may be
         # within range already (up to rounding, which the pull-back removes).  The
         # intervals are checked first: they usually rule it out at no cost.
-        free = self._snap.solve(f)
+        free = self._onto_held(equations.solve(f), f)
         within = self._interval_pull_back(free)
         if within[1] >= 1 - 1e-6:
             x, kept = self._pull_back(free)
@@ -486,7 +582,7 @@ class TemporalProblem:
         # The QP's unknown is the step from the rest times: with absolute times (a
         # cage at minute 5 of a scene) the gradient terms would be ~1e6 and cancel, and
         # the solvers' relative tolerances would be relative to that.
-        q = 2.0 * (self._snap.Q @ self.u - self._snap.rhs(f))
+        q = 2.0 * (equations.Q @ self.u - equations.rhs(f))
         stats = {"iterations": 0, "rounds": 0, "rebuilt": False, "fallbacks": 0,
                  "qp_seconds": 0.0}
         # OSQP starts (when set up) from the minimiser pulled back into the interval
@@ -523,7 +619,7 @@ class TemporalProblem:
                 why = "neither OSQP nor Clarabel solved the QP"
                 raise SnapbackError(f"temporal snapback failed: {why}", self._result(
                     start, t0, "qp", self._rates.minimum(start), 0.0, why=why, **stats))
-            x = self.u + step
+            x = self._onto_held(self.u + step, f)
         x, kept = self._pull_back(x, low_pairs)
         low = self._lowest(x, self._rates.toward_origin(bounds, kept))
         if low < 0:
@@ -556,14 +652,17 @@ class TemporalProblem:
         stats["fallbacks"] += 1
         P, A, lower, upper = self._qp_matrices()
         A = A.tocsr()
-        finite_lo, finite_hi = np.isfinite(lower), np.isfinite(upper)
-        # Clarabel's form: A x + s = b, s >= 0; two-sided rows become two.
+        equal = lower == upper
+        finite_lo, finite_hi = np.isfinite(lower) & ~equal, np.isfinite(upper) & ~equal
+        # Clarabel's form: A x + s = b, s in the cones; equalities in the zero cone,
+        # two-sided rows become two.
         settings = clarabel.DefaultSettings()
         settings.verbose = False
         solver = clarabel.DefaultSolver(
-            P, q, sp.vstack([A[finite_hi], -A[finite_lo]], format="csc"),
-            np.concatenate([upper[finite_hi], -lower[finite_lo]]),
-            [clarabel.NonnegativeConeT(int(finite_hi.sum() + finite_lo.sum()))], settings)
+            P, q, sp.vstack([A[equal], A[finite_hi], -A[finite_lo]], format="csc"),
+            np.concatenate([upper[equal], upper[finite_hi], -lower[finite_lo]]),
+            [clarabel.ZeroConeT(int(equal.sum())),
+             clarabel.NonnegativeConeT(int(finite_hi.sum() + finite_lo.sum()))], settings)
         solution = solver.solve()
         stats["iterations"] += solution.iterations
         stats["qp_seconds"] += solution.solve_time
@@ -601,6 +700,14 @@ class TemporalProblem:
             raise ValueError("targets: contains NaN or infinity")
         return f - self._f0
 
+    def _onto_held(self, x: np.ndarray, f: np.ndarray) -> np.ndarray:
+        """``x`` moved (least-norm) onto the held handles' targets ``f`` (minus their
+        constants): the QP meets them to its tolerance, the pull-back then keeps them,
+        as they hold at the origin too."""
+        if not self._held.any():
+            return x
+        return x + self._held_fix @ (f[self._held] - self._F[self._held] @ x)
+
     def _intervals_hold(self, x: np.ndarray) -> bool:
         d = self._D @ x
         return bool((d >= self.lo).all() and (d <= self.hi).all())
@@ -616,7 +723,7 @@ class TemporalProblem:
     def _interval_slacks(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The interval constraints' values at the rest times and at ``x``."""
         d = self._D @ x
-        return (np.concatenate([self._h - self.lo, self.hi - self._h]),
+        return (np.concatenate([self._d0 - self.lo, self.hi - self._d0]),
                 np.concatenate([d - self.lo, self.hi - d]))
 
     def _interval_pull_back(self, x: np.ndarray) -> tuple[np.ndarray, float]:
@@ -650,10 +757,12 @@ class TemporalProblem:
         """``P`` (upper triangle), ``A`` (CSC) and the bounds of the QP over the working
         set, in the step from the rest times."""
         lower = -self._rates.at_origin[self.working]
-        return (sp.csc_matrix(np.triu(2.0 * self._snap.Q)),
-                sp.csc_matrix(np.vstack([self._D, self._rates.rows(self.working)])),
-                np.concatenate([self.lo - self._h, lower]),
-                np.concatenate([self.hi - self._h, np.full(len(lower), np.inf)]))
+        return (sp.csc_matrix(np.triu(2.0 * self._energy.Q)),
+                sp.csc_matrix(np.vstack([self._D, self._F[self._held],
+                                         self._rates.rows(self.working)])),
+                np.concatenate([self.lo - self._d0, self._held_bound, lower]),
+                np.concatenate([self.hi - self._d0, self._held_bound,
+                                np.full(len(lower), np.inf)]))
 
     def _setup(self, q: np.ndarray, step: np.ndarray) -> None:
         """(Re)build the OSQP problem for the current working set, warm-started at ``step``."""
@@ -673,7 +782,7 @@ class TemporalProblem:
                 why: str = "", iterations: int = 0, rounds: int = 0, rebuilt: bool = False,
                 fallbacks: int = 0, qp_seconds: float = 0.0) -> TemporalResult:
         """``low``: the smallest rate above the floor at ``x`` (``self._rates.minimum``)."""
-        ratios = interval_ratios(x, self.u)[self._long]
+        ratios = interval_ratios(x[:self.m], self._rest)[self._long]
         return TemporalResult(
             method, int(iterations), int(rounds), len(self.working), bool(rebuilt),
             int(fallbacks), float(pullback), float(ratios.min(initial=np.inf)),
@@ -689,9 +798,14 @@ class _NormalEquations:
     sees the shift either (their rows sum to zero, e.g. only handles at ``gamma = 0``),
     the rest mean time is added as an exact extra condition, which changes nothing
     else because every other term is blind to the shift.
+
+    ``hard`` marks handles that :meth:`solve` meets exactly, as equality constraints of
+    the rest (a KKT system, as libigl's ``min_quad_with_fixed`` treats known values);
+    ``Q`` and :meth:`rhs` keep them as weighted terms for the QP, where a handle may
+    have to give.  Hard rows that are zero or dependent on the others stay weighted.
     """
 
-    def __init__(self, D, h, F, weights, G, g, wm, u):
+    def __init__(self, D, h, F, weights, G, g, wm, u, hard=None):
         n = len(u)
         w2 = weights ** 2
         self.Q = D.T @ D + F.T @ (w2[:, None] * F) + wm ** 2 * (G.T @ G)
@@ -702,9 +816,23 @@ class _NormalEquations:
             self.Q = self.Q + 1.0 / n
             self.r0 = self.r0 + u.mean()
         self.factor = scipy.linalg.cho_factor(self.Q)
+        self._kkt = None
+        hard = np.zeros(len(F), dtype=bool) if hard is None else np.asarray(hard, dtype=bool)
+        hard = hard & (np.abs(F).max(axis=1, initial=0.0) > 0)
+        if hard.any() and np.linalg.matrix_rank(F[hard]) == hard.sum():
+            soft = ~hard
+            Qs = self.Q - F[hard].T @ (w2[hard, None] * F[hard])
+            k = int(hard.sum())
+            kkt = np.block([[Qs, F[hard].T], [F[hard], np.zeros((k, k))]])
+            self._hard, self._soft_B = hard, self.B[:, soft]
+            self._kkt = scipy.linalg.lu_factor(kkt)
 
     def rhs(self, f: np.ndarray) -> np.ndarray:
         return self.r0 + self.B @ f
 
     def solve(self, f: np.ndarray) -> np.ndarray:
-        return scipy.linalg.cho_solve(self.factor, self.rhs(f))
+        if self._kkt is None:
+            return scipy.linalg.cho_solve(self.factor, self.rhs(f))
+        n = len(self.r0)
+        rhs = np.concatenate([self.r0 + self._soft_B @ f[~self._hard], f[self._hard]])
+        return scipy.linalg.lu_solve(self._kkt, rhs)[:n]

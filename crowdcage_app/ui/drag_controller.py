@@ -84,8 +84,12 @@ class DragController(QtCore.QObject):
         return self.gesture is not None
 
     # -- gesture (handle specs in script form) -------------------------------------------------
-    def begin(self, cage_id: str, handles: list[dict], pins: list[dict]) -> bool:
-        """Start a gesture; False when another gesture or a job is running."""
+    def begin(self, cage_id: str, handles: list[dict], pins: list[dict],
+              model: str | None = None) -> bool:
+        """Start a gesture; False when another gesture or a job is running.
+
+        ``model``: the drag model (default the parameters').
+        """
         if self.active or self.editor.jobs.busy:
             return False
         self.cage_id = cage_id
@@ -93,7 +97,7 @@ class DragController(QtCore.QObject):
         self._committed = None
         self._interior = []
         self._shown = self._requests = 0
-        self.gesture = self.solver.begin(self.editor.session, cage_id, handles, pins)
+        self.gesture = self.solver.begin(self.editor.session, cage_id, handles, pins, model)
         # A temporal drag's moved times show in the tracks once committed; an unknown
         # cage fails in the worker, with its message.
         cage = next((c for c in self.editor.scene.cages if c.id == cage_id), None)
@@ -123,13 +127,14 @@ class DragController(QtCore.QObject):
         """Run the event loop until ``until()`` is true (edit scripts, benchmarks)."""
         wait_until(until, timeout_ms)
 
-    def drive(self, cage_id: str, handles: list[dict], pins: list[dict], frames: int = 10) -> None:
+    def drive(self, cage_id: str, handles: list[dict], pins: list[dict], frames: int = 10,
+              model: str | None = None) -> None:
         """An edit script's drag op: the mouse path in ``frames`` moves, then commit.
 
         Each move waits for its result, so the solves are those of ``session.drag``
         and the scene ends up the same.
         """
-        if not self.begin(cage_id, handles, pins):
+        if not self.begin(cage_id, handles, pins, model):
             return
         number = self.gesture
         self.wait(lambda: self.start is not None or self.gesture != number)

@@ -51,10 +51,17 @@ _FIELDS = (
 # Fields whose minimum stands for "automatic": shown as this text instead of the number.
 _AUTOMATIC = {"Padding depth (m)": "half of each path"}
 
-STRATEGY = "Collision strategy"
-# (value of EditParams.collision_strategy, text shown)
-_STRATEGIES = (("auto", "auto: walkers may wait"), ("spatial", "spatial: keep timing"),
-               ("temporal", "temporal: time warps"))
+STRATEGY, DRAG_MODEL = "Collision strategy", "Drag model"
+# (label, EditParams attribute, ((value, text shown), ...), tooltip)
+_CHOICES = (
+    (STRATEGY, "collision_strategy",
+     (("auto", "auto: walkers may wait"), ("spatial", "spatial: keep timing"),
+      ("temporal", "temporal: time warps")), "How Resolve Collisions parts characters"),
+    (DRAG_MODEL, "drag_model",
+     (("landing", "landing: handles land"), ("paper", "paper: soft handles")),
+     "landing: handles and pins are hard, every preview keeps the ratio range and the "
+     "release keeps it; paper: section 5 as published, the release snaps back"),
+)
 
 
 class ParamsPanel(QtWidgets.QWidget):
@@ -81,12 +88,17 @@ class ParamsPanel(QtWidgets.QWidget):
             box.valueChanged.connect(lambda v, s=setter, name=label: self._set(s, name, v))
             layout.addRow(label, box)
             self.boxes[label] = box
-        self.strategy = QtWidgets.QComboBox()
-        for value, text in _STRATEGIES:
-            self.strategy.addItem(text, value)
-        self.strategy.setToolTip("How Resolve Collisions parts characters")
-        self.strategy.currentIndexChanged.connect(self._set_strategy)
-        layout.addRow(STRATEGY, self.strategy)
+        self.choices: dict[str, QtWidgets.QComboBox] = {}
+        for label, attribute, values, tip in _CHOICES:
+            box = QtWidgets.QComboBox()
+            for value, text in values:
+                box.addItem(text, value)
+            box.setToolTip(tip)
+            box.currentIndexChanged.connect(
+                lambda index, b=box, a=attribute, name=label: self._choose(b, a, name))
+            layout.addRow(label, box)
+            self.choices[label] = box
+        self.strategy = self.choices[STRATEGY]
         self.set_params(params)
 
     def set_params(self, params: EditParams) -> None:
@@ -97,14 +109,16 @@ class ParamsPanel(QtWidgets.QWidget):
             box.blockSignals(True)
             box.setValue(getter(params))
             box.blockSignals(False)
-        self.strategy.blockSignals(True)
-        self.strategy.setCurrentIndex(self.strategy.findData(params.collision_strategy))
-        self.strategy.blockSignals(False)
+        for label, attribute, *_ in _CHOICES:
+            box = self.choices[label]
+            box.blockSignals(True)
+            box.setCurrentIndex(box.findData(getattr(params, attribute)))
+            box.blockSignals(False)
 
     def _set(self, setter, label: str, value) -> None:
         setter(self.params, value)
         self.changed.emit(label)
 
-    def _set_strategy(self, index: int) -> None:
-        self.params.collision_strategy = self.strategy.itemData(index)
-        self.changed.emit(STRATEGY)
+    def _choose(self, box: QtWidgets.QComboBox, attribute: str, label: str) -> None:
+        setattr(self.params, attribute, box.currentData())
+        self.changed.emit(label)

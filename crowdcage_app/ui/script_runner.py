@@ -79,7 +79,8 @@ def _apply(window, op: dict) -> None:
         editor.lasso(op.get("space", "spatial"), op["polygon"], **options)
     elif name == "drag":
         if editor.now("drag", lambda: editor.session.cage(op["cage"])) is not None:
-            window.drags.drive(op["cage"], op["handles"], list(op.get("pins", ())))
+            window.drags.drive(op["cage"], op["handles"], list(op.get("pins", ())),
+                               model=op.get("model"))
     elif name == "release":
         if not window.drags.drive_release(op["cage"]):
             editor.now("release", lambda: editor.session.release(op["cage"]))

@@ -124,11 +124,12 @@ class SolverThread(QtCore.QThread):
 
     # -- requests (UI thread) ---------------------------------------------------------------
     def begin(self, session: EditSession, cage_id: str, handles: list[dict],
-              pins: list[dict]) -> int:
-        """Start a gesture (handles and pins in script form); returns its number."""
+              pins: list[dict], model: str | None = None) -> int:
+        """Start a gesture (handles and pins in script form, ``model`` as in
+        :meth:`EditSession.begin_drag`); returns its number."""
         with self._cv:
             self._gesture_no += 1
-            self._begin = (self._gesture_no, session, cage_id, handles, pins)
+            self._begin = (self._gesture_no, session, cage_id, handles, pins, model)
             self._targets, self._finish = None, None
             self._cv.notify()
             return self._gesture_no
@@ -236,10 +237,10 @@ class SolverThread(QtCore.QThread):
                 self.failed.emit(number, f"internal error ({type(exc).__name__}: {exc})")
 
     def _start(self, begin: tuple) -> None:
-        number, session, cage_id, handles, pins = begin
+        number, session, cage_id, handles, pins, model = begin
         self._gesture = self._watched = None
         self._session = session
-        gesture = session.begin_drag(cage_id, handles, pins)
+        gesture = session.begin_drag(cage_id, handles, pins, model)
         self._gesture, self._boundary = gesture, gesture.now.copy()
         self._points = np.array([h["point"] for h in list(handles) + list(pins) if "point" in h],
                                 dtype=np.float64).reshape(-1, 2)
