@@ -543,3 +543,26 @@ def test_an_amplification_bound_below_one_is_refused(scenes):
     with pytest.raises(EditError, match=r"max_amplification: must be a number >= 1 \(inf: "
                                         r"no bound\), got 0.5"):
         session.drag(cage_id, [{"point": [-2.0, -4.0], "to": [-1.0, -3.0]}])
+
+
+def test_the_paper_drag_model_shows_what_the_issue_found_on_zara02(scenes):
+    """The ``paper`` model keeps section 5 as published: unbounded frames, and a release
+    that gives back most of the drag (the issue measured 0.05 m of 1.4 m)."""
+    _, _, polygon, handle, target, pins = CASES["zara02"]
+    asked = float(np.hypot(*(np.subtract(target, handle))))
+    moved = {}
+    for model in ("paper", "landing"):
+        session = EditSession(scenes("zara02"))
+        cage_id = session.lasso(polygon, boundary_interactions="keep")
+        session.drag(cage_id, [{"point": list(handle), "to": list(target)}],
+                     [{"point": list(p)} for p in pins], model=model)
+        report = session.release(cage_id)
+        assert report["model"] == model
+        moved[model] = report["landing"]["moved_m"]
+        if model == "paper":
+            assert report["method"] != "unchanged"
+            ratios = edge_ratios(session.cage(cage_id).current_boundary,
+                                 session.cage(cage_id).boundary, polygon_edges(len(session.cage(cage_id).boundary)))
+            assert RANGE[0] - 1e-6 <= ratios.min() and ratios.max() <= RANGE[1] + 1e-6
+    assert moved["paper"] < 0.2 * asked
+    assert moved["landing"] == pytest.approx(asked, rel=0.02)

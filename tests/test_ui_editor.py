@@ -428,6 +428,10 @@ def test_parameters_panel_edits_the_session_parameters(window):
     strategy = window.params_panel.strategy
     strategy.setCurrentIndex(strategy.findData("spatial"))
     assert window.session.params.collision_strategy == "spatial"
+    model = window.params_panel.choices["Drag model"]
+    assert model.currentData() == "landing"
+    model.setCurrentIndex(model.findData("paper"))
+    assert window.session.params.drag_model == "paper"
 
 
 def test_a_script_through_the_editor_equals_the_headless_session(window, qtbot, tmp_path):
