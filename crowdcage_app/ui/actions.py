@@ -141,6 +141,9 @@ ACTIONS: tuple[ActionSpec, ...] = (
                "Colour cage edges stretched outside the snapback range red", checkable=True),
     ActionSpec("links", "Show &Interactions", "&View", ("I",),
                "Thin lines between interacting characters", checkable=True),
+    ActionSpec("tempo", "Show T&empo", "&View", ("E",),
+               "Colour the time tracks where an edit made a walker faster (red) or slower "
+               "(blue) than recorded", checkable=True),
     ActionSpec("skeletons", "Show S&keletons", "&View", ("K",),
                "Draw the characters with clips as skeletons at the current time",
                checkable=True),

@@ -171,6 +171,7 @@ class MainWindow(QtWidgets.QMainWindow):
             "step_forward": lambda: self.step(1), "fit": self.fit,
             "quality": lambda on: self.editor.set_quality_overlay(on),
             "links": self.spatial.show_links,
+            "tempo": self.track.tempo.show_tempo,
             **self.motion.handlers(),
         }
 

@@ -27,6 +27,7 @@ PATH_RGB = (70, 110, 160)          # same as spatial_view.PATH_PEN
 TRACK_RGB = (95, 110, 130)
 TRACK_DENSE_RGB = (170, 180, 195)  # tracks when rows are thinner than 3 px (a block)
 TICK_RGB = (95, 110, 130)
+SECOND_TICK_RGB = (30, 40, 55)
 CHARACTER_RGB = (230, 120, 30)     # same as spatial_view.CHARACTER_BRUSH
 SELECTION_RGB = (215, 25, 150)
 FADED_RGB = (190, 195, 200)
@@ -102,6 +103,18 @@ def track_pen(row_px: float = 10.0) -> QtGui.QPen:
 
 def tick_pen() -> QtGui.QPen:
     return pen(TICK_RGB, 1, alpha=150)
+
+
+def second_tick_pen() -> QtGui.QPen:
+    """Ticks at every second of a track's own time: darker than frame ticks."""
+    return pen(SECOND_TICK_RGB, 1.5, alpha=200)
+
+
+def tempo_band_pen(color: tuple[int, int, int], width: float) -> QtGui.QPen:
+    """A band over a run of frames whose tempo an edit changed (flat ends)."""
+    p = pen(color, width, alpha=200)
+    p.setCapStyle(QtCore.Qt.PenCapStyle.FlatCap)
+    return p
 
 
 def faded_pen(width: float = 1.0) -> QtGui.QPen:

@@ -11,7 +11,9 @@ every frame time.  Everything that scales with the scene is one item:
   :data:`style.TICK_MIN_ROW_PX` get no ticks, and only a window of three times the
   visible range in each direction is built, so a pan inside it costs no rebuild;
 - each highlight layer (selection, cage membership): one curve of wide translucent
-  bands, one segment per run of consecutive highlighted frames.
+  bands, one segment per run of consecutive highlighted frames;
+- tempo (:mod:`crowdcage_app.ui.tempo_layer`): a taller tick at every second of each
+  track's own time, and, when shown, bands coloured by how an edit changed its tempo.
 
 The left axis is the row label area: character names when rows are at least
 :data:`style.LABEL_MIN_ROW_PX` tall, row numbers otherwise.  Dragging a label (or
@@ -29,6 +31,7 @@ from PySide6 import QtCore, QtGui, QtWidgets
 
 from ..scene.model import Scene
 from . import style
+from .tempo_layer import TempoLayer
 
 _LEFT = QtCore.Qt.MouseButton.LeftButton
 TICK_HALF_HEIGHT = 0.22      # rows
@@ -180,6 +183,7 @@ class TrackView(pg.PlotWidget):
         self.ticks.setZValue(1)
         self.addItem(self.tracks)
         self.addItem(self.ticks, ignoreBounds=True)
+        self.tempo = TempoLayer(self)
         self.cursor = pg.InfiniteLine(pos=0.0, angle=90, movable=True, pen=style.cursor_pen(),
                                       hoverPen=style.cursor_hover_pen(),
                                       label="{value:.2f} s",
@@ -280,6 +284,7 @@ class TrackView(pg.PlotWidget):
             self.tracks.setData([], [])
         for layer, (indices, color, _) in list(self._highlights.items()):
             self.set_highlight(indices, layer, color)
+        self.tempo.refresh(scene, self._rows)
         self._tick_key = None
         self._update_lod()
         self.row_axis.picture = None
@@ -490,6 +495,7 @@ class TrackView(pg.PlotWidget):
         px_per_s = w / max(x1 - x0, 1e-12)
         pitch = h / max(y1 - y0, 1e-12)
         self._style_highlights()
+        self.tempo.update_lod(px_per_s, pitch, pitch >= style.TICK_MIN_ROW_PX)
         tier = 0 if pitch < 3 else 1 if pitch < 10 else 2
         if tier != self._track_tier:
             self._track_tier = tier
