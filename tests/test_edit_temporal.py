@@ -78,3 +78,34 @@ def test_temporal_lasso_around_nothing_is_refused():
     with pytest.raises(Exception, match="no"):
         session.lasso([[100.0, 1.0], [110.0, 1.0], [110.0, 5.0]], space="temporal")
     assert records_equal(session.scene, before)
+
+
+def test_a_temporal_cage_follows_its_tracks_when_they_are_sorted():
+    """Issue 14: temporal cages sit at the rows of the current sort, one undo step."""
+    session = EditSession(load_scene(MARCH))
+    cage_id = session.lasso(BAND, space="temporal")
+    caged = session.scene.copy()
+    before = session.cage(cage_id)
+    n = session.scene.n_characters
+    # Track 0 to the bottom: every other track one row up, the cage with them, exactly.
+    assert session.sort_tracks("explicit", order=list(range(1, n)) + [0]) == []
+    moved = session.cage(cage_id)
+    assert np.array_equal(moved.boundary, before.boundary - [0.0, 1.0])
+    assert np.array_equal(moved.mvc, before.mvc) and np.array_equal(moved.padding, before.padding)
+    assert np.array_equal(moved.rows, session.scene.track_rows.astype(float))
+    assert session.history.labels()[-1] == "sort tracks"
+    # A drag there moves the frames of the tracks now under it.
+    session.drag(cage_id, [{"point": [7.0, 34.0], "to": [8.0, 34.0]}])
+    session.release(cage_id)
+    assert time_monotonic(session.scene)
+    session.undo()
+    # Reversed: the tracks of the cage are reordered, so it is made anew around them.
+    assert session.sort_tracks("explicit", order=list(range(n))[::-1]) == [cage_id]
+    remade = session.cage(cage_id)
+    assert np.array_equal(remade.point_indices, before.point_indices)
+    rows = session.scene.track_rows[np.unique(np.searchsorted(
+        session.scene.offsets, remade.point_indices, side="right") - 1)]
+    assert remade.boundary[:, 1].min() < rows.min() and rows.max() < remade.boundary[:, 1].max()
+    assert remade.boundary[:, 1].max() - remade.boundary[:, 1].min() < np.ptp(rows) + 3
+    assert session.undo() and session.undo()
+    assert records_equal(session.scene, caged)

@@ -310,11 +310,22 @@ def test_lasso_in_the_track_view_makes_a_temporal_cage_and_sorting_is_undoable(w
     rows_before = scene.track_rows.copy()
     menu = next(a.menu() for a in window.menuBar().actions() if a.text() == "T&racks")
     sort = next(a.menu() for a in menu.actions() if a.menu() is not None)
+    messages_seen = []
+    window.editor.message.connect(messages_seen.append)
     next(a for a in sort.actions() if a.text() == "by &y").trigger()
     assert not np.array_equal(scene.track_rows, rows_before)
     assert track.row_order() == list(np.argsort(scene.track_rows))
+    # The cage is drawn over its tracks at their new rows (sorting by y spreads them:
+    # the cage is made anew there, and the status bar says so).
+    cage = scene.cages[0]
+    item = window.editor.layers["temporal"].items[cage.id]
+    new_rows = scene.track_rows[np.searchsorted(scene.offsets, cage.point_indices, "right") - 1]
+    assert item.vertices[:, 1].min() < new_rows.min() and new_rows.max() < item.vertices[:, 1].max()
+    assert "made anew" in messages_seen[-1]
     key(window, Key.Key_Z, CTRL)
     assert np.array_equal(scene.track_rows, rows_before)
+    item = window.editor.layers["temporal"].items[scene.cages[0].id]
+    assert item.vertices[:, 1].min() > 4 and item.vertices[:, 1].max() < 21
 
 
 def test_pin_tool_pins_handles_and_adds_point_handles(window, qtbot):

@@ -28,20 +28,30 @@ class ReplaceCages(Command):
 
 
 class ReplaceTrackRows(Command):
-    """Set the row order of the time-track view."""
+    """Set the row order of the time-track view, and the cage list that follows it
+    (temporal cages sit at their tracks' rows)."""
 
     label = "sort tracks"
 
-    def __init__(self, before: np.ndarray, after: np.ndarray) -> None:
+    def __init__(self, before: np.ndarray, after: np.ndarray, cages_before: list[Cage],
+                 cages_after: list[Cage]) -> None:
         self.before, self.after = before.copy(), after.copy()
+        self.cages_before, self.cages_after = list(cages_before), list(cages_after)
 
     def do(self, scene: Scene) -> None:
-        scene.track_rows = self.after.copy()
-        scene.notify("track_rows")
+        self._set(scene, self.after, self.cages_after)
 
     def undo(self, scene: Scene) -> None:
-        scene.track_rows = self.before.copy()
+        self._set(scene, self.before, self.cages_before)
+
+    @staticmethod
+    def _set(scene: Scene, rows: np.ndarray, cages: list[Cage]) -> None:
+        moved = any(a is not b for a, b in zip(scene.cages, cages)) or len(scene.cages) != len(cages)
+        scene.track_rows = rows.copy()
+        scene.cages = list(cages)
         scene.notify("track_rows")
+        if moved:
+            scene.notify("cages")
 
 
 class MoveCagePoints(Command):

@@ -364,10 +364,30 @@ class EditSession:
 
     def sort_tracks(self, key: str, *, angle: float | None = None, cage: str | None = None,
                     order: Sequence[int] | None = None) -> None:
-        """Re-order the time tracks by ``key`` (id, x, y, axis, timing or explicit)."""
+        """Re-order the time tracks by ``key`` (id, x, y, axis, timing or explicit).
+
+        Temporal cages follow their tracks (one undo step with the new order): a cage
+        whose tracks keep their order and spacing moves with them, exactly; one whose
+        tracks the new order reorders or spreads apart is made anew around its frames
+        at the new rows, its rest shape the current one.
+
+        Returns
+        -------
+        list of str
+            The ids of the cages made anew.
+        """
         rows = track_order(self.scene, key, angle=angle,
                            cage=self.cage(cage) if cage is not None else None, order=order)
-        self.history.push(ReplaceTrackRows(self.scene.track_rows, rows))
+        cages, remade = [], []
+        for c in self.scene.cages:
+            moved, made = self._at_rows(c, rows) if c.space == "temporal" else (c, False)
+            cages.append(moved)
+            if made:
+                remade.append(c.id)
+        if any(a is not b for a, b in zip(cages, self.scene.cages)):
+            self._gesture = None
+        self.history.push(ReplaceTrackRows(self.scene.track_rows, rows, self.scene.cages, cages))
+        return remade
 
     # -- dragging -----------------------------------------------------------------------
     def begin_drag(self, cage_id: str, handles: Sequence[dict],
@@ -585,16 +605,41 @@ class EditSession:
         return Prepared(command, report, revision)
 
     def _rebuilt(self, cage: Cage, point_indices: np.ndarray, points: np.ndarray,
-                 times: np.ndarray, cage_id: str | None = None) -> Cage:
-        """``cage`` made anew (same space and parameters) around moved points or times."""
+                 times: np.ndarray, cage_id: str | None = None,
+                 rows: np.ndarray | None = None) -> Cage:
+        """``cage`` made anew (same space and parameters) around moved points or times;
+        a temporal cage at its own rows, or at ``rows (N,)``."""
         temporal = cage.space == "temporal"
-        where = track_locations(times, self.scene.offsets, cage.rows) if temporal else points
+        rows = cage.rows if rows is None else np.asarray(rows, dtype=np.float64)
+        where = track_locations(times, self.scene.offsets, rows) if temporal else points
         params = {k: v for k, v in cage.params.items()
                   if k in ("margin", "max_vertices", "concavity", "scale", "padding_depth",
                            "boundary_interactions")}
         return make_cage(cage.id if cage_id is None else cage_id, cage.space, where,
                          point_indices, offsets=self.scene.offsets,
-                         rows=cage.rows if temporal else None, **params)
+                         rows=rows if temporal else None, **params)
+
+    def _at_rows(self, cage: Cage, rows: np.ndarray) -> tuple[Cage, bool]:
+        """A temporal cage at the tracks' new ``rows (N,)``, and whether it was made anew.
+
+        Its tracks at one offset from their old rows (order and spacing kept): the cage
+        moved by that offset, which changes no coordinate.  Otherwise it is made anew
+        around its frames there.
+        """
+        characters = np.unique(np.searchsorted(self.scene.offsets, cage.point_indices,
+                                               side="right") - 1)
+        shift = rows[characters] - cage.rows[characters]
+        new_rows = np.asarray(rows, dtype=np.float64)
+        if np.array_equal(new_rows, cage.rows):
+            return cage, False
+        if (shift == shift[0]).all():
+            dy = np.array([0.0, float(shift[0])])
+            return dataclasses.replace(
+                cage, boundary=cage.boundary + dy, vertices=cage.vertices + dy,
+                deformed=cage.deformed + dy if len(cage.deformed) else cage.deformed,
+                rows=new_rows), False
+        return self._rebuilt(cage, cage.point_indices, self.scene.points, self.scene.times,
+                             rows=new_rows), True
 
     # -- history ------------------------------------------------------------------------
     def apply_history_budget(self) -> None:

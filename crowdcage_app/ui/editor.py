@@ -263,7 +263,10 @@ class Editor(QtCore.QObject):
         """Re-order the tracks (``key`` of ``session.sort_tracks``); timing uses the selection."""
         if key == "timing" and "cage" not in options and self.selected_cages:
             options["cage"] = self.selected_cages[0]
-        self.now("sort the tracks", lambda: self.session.sort_tracks(key, **options))
+        remade = self.now("sort the tracks", lambda: self.session.sort_tracks(key, **options))
+        if remade:
+            self.message.emit(f"sort tracks: temporal cage {', '.join(remade)} made anew around "
+                              f"its tracks at their new rows (its rest shape is the one now)")
 
     def reorder_rows(self, order: list[int]) -> None:
         """A row dragged in the track view: the new top-to-bottom order."""
