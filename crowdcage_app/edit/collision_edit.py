@@ -24,7 +24,7 @@ import numpy as np
 from ..scene.model import Scene
 from ..solve.collision_detect import Collisions, CollisionError, ObstacleField, expand_ranges
 from ..solve.collision_resolve import (CLEARED, NONE, SPATIAL, STRATEGIES, TEMPORAL, YIELD,
-                                       RelaxLog, RelaxParams, relax)
+                                       Handled, RelaxLog, RelaxParams, relax)
 
 __all__ = ["Cancelled", "CollisionError", "avoid_collisions",
            "bench_collisions", "resolve_cage_overlap"]
@@ -280,14 +280,14 @@ def _fixed(found: Collisions, left: Collisions) -> np.ndarray:
     return ~np.isin(np.arange(len(found)), event[near])
 
 
-def _choices(scene: Scene, handled: list[dict]) -> list[dict[str, Any]]:
+def _choices(scene: Scene, handled: list[Handled]) -> list[dict[str, Any]]:
     """One JSON entry per handled collision and iteration (see :func:`_report`)."""
     if not handled:
         return []
     ids = scene.ids
     keys = ("strategy", "spatial_cost", "temporal_cost", "slowed", "delay", "rectangles")
-    cat = {key: np.concatenate([r[key] for r in handled]) for key in keys}
-    events = [r["events"] for r in handled]
+    cat = {key: np.concatenate([getattr(r, key) for r in handled]) for key in keys}
+    events = [r.events for r in handled]
     a, b = ids[np.concatenate([e.a for e in events])], ids[np.concatenate([e.b for e in events])]
     iteration = np.repeat(np.arange(len(handled)), [len(e) for e in events])
     codes = sorted(_OUTCOME)

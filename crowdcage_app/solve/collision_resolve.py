@@ -52,6 +52,43 @@ SPATIAL, TEMPORAL, NONE, CLEARED, YIELD = 0, 1, -1, 2, 3
 
 
 @dataclass
+class Handled:
+    """What one iteration (or the yield stage) did with each of its collisions.
+
+    Attributes
+    ----------
+    events : Collisions
+        ``E`` collisions.
+    strategy : (E,) int64
+        SPATIAL, TEMPORAL, YIELD, NONE (could not be handled) or CLEARED (parted by
+        an earlier batch of the iteration).
+    spatial_cost, temporal_cost : (E,) float64
+        The prices of a push and of a warp, metres (see the module docstring).
+    slowed : (E,) int64
+        The character that waits, or -1.
+    delay : (E,) float64
+        How long it waits, seconds.
+    rectangles : (E, 2, 4, 2) float64
+        The two local cages pushed apart (NaN where none was).
+    """
+
+    events: Collisions
+    strategy: np.ndarray
+    spatial_cost: np.ndarray
+    temporal_cost: np.ndarray
+    slowed: np.ndarray
+    delay: np.ndarray
+    rectangles: np.ndarray
+
+    @classmethod
+    def undecided(cls, events: Collisions) -> "Handled":
+        """Every collision CLEARED, at no cost, until an outcome is filled in."""
+        n = len(events)
+        return cls(events, np.full(n, CLEARED), np.zeros(n), np.full(n, np.inf),
+                   np.full(n, -1), np.zeros(n), np.full((n, 2, 4, 2), np.nan))
+
+
+@dataclass
 class RelaxLog:
     """What :func:`relax` did, as arrays (the edit layer turns it into a report).
 
@@ -62,13 +99,9 @@ class RelaxLog:
     iterations : int
     converged : bool
         No collision and no obstacle violation is left.
-    handled : list of dict
-        One per iteration with collisions: ``events`` (Collisions), ``strategy``
-        ``(E,)`` (SPATIAL, TEMPORAL, NONE: could not be handled, CLEARED: parted by an
-        earlier batch of the iteration), ``spatial_cost``, ``temporal_cost``
-        ``(E,)`` metres, ``slowed`` ``(E,)`` (character or -1), ``delay`` ``(E,)`` s,
-        ``rectangles`` ``(E, 2, 4, 2)`` (NaN for temporal ones).  When the yield
-        stage parted collisions, its entry comes first: those collisions, all YIELD.
+    handled : list of Handled
+        One per iteration with collisions.  When the yield stage parted collisions,
+        its entry comes first: those collisions, all YIELD.
     obstacle_runs : int
         Runs of frames pushed out of obstacles, over all iterations.
     obstacle_left : (k,) int64
@@ -79,7 +112,7 @@ class RelaxLog:
     left: Collisions | None = None
     iterations: int = 0
     converged: bool = False
-    handled: list = field(default_factory=list)
+    handled: list["Handled"] = field(default_factory=list)
     obstacle_runs: int = 0
     obstacle_left: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
@@ -135,7 +168,7 @@ def relax(points: np.ndarray, times: np.ndarray, offsets: np.ndarray, radius: fl
     events, fresh = log.found, not obstacles_only
     if strategy == "auto" and fresh and len(events):
         tracks, events, record = _yield(tracks, events, radius, params, movable, active)
-        if len(record["events"]):
+        if len(record.events):
             log.handled.append(record)
     for iteration in range(max_iterations):
         if on_iteration is not None:
@@ -157,7 +190,7 @@ def relax(points: np.ndarray, times: np.ndarray, offsets: np.ndarray, radius: fl
                                  movable, reference)
         fresh = False
         log.handled.append(record)
-        if (record["strategy"] == NONE).all() and clear:
+        if (record.strategy == NONE).all() and clear:
             break   # nothing can be done about the collisions that are left
     log.left = events if fresh else detect_collisions(tracks, radius, params.step, active)
     if obstacles is not None:
@@ -168,7 +201,7 @@ def relax(points: np.ndarray, times: np.ndarray, offsets: np.ndarray, radius: fl
 
 def _yield(tracks: Tracks, found: Collisions, radius: float, params: RelaxParams,
            movable: np.ndarray | None, active: np.ndarray | None
-           ) -> tuple[Tracks, Collisions, dict]:
+           ) -> tuple[Tracks, Collisions, Handled]:
     """The yield stage (:mod:`.collision_warp`): who waits where groups cross.
 
     Returns
@@ -177,10 +210,10 @@ def _yield(tracks: Tracks, found: Collisions, radius: float, params: RelaxParams
         With the warped times.
     events : Collisions
         The collisions left.
-    record : dict
-        A :attr:`RelaxLog.handled` entry of the found collisions it parted: the
-        later of each pair waited (``slowed``, its ``delay``), priced like a time
-        warp, against a push of the two colliders alone.
+    record : Handled
+        The found collisions it parted: the later of each pair waited (``slowed``,
+        its ``delay``), priced like a time warp, against a push of the two colliders
+        alone.
     """
     fixed = np.zeros(tracks.n_characters, dtype=bool) if active is None else ~active
     if movable is not None:
@@ -197,11 +230,9 @@ def _yield(tracks: Tracks, found: Collisions, radius: float, params: RelaxParams
     done = found.take(parted)
     slowed = np.where(delay[done.a] >= delay[done.b], done.a, done.b)
     _, _, _, _, speed, _ = motion_at(tracks, slowed, done.t_min, params.heading_window)
-    record = {"events": done, "strategy": np.full(len(done), YIELD),
-              "spatial_cost": radius - done.d_min,
-              "temporal_cost": delay[slowed] * np.maximum(speed, params.min_speed),
-              "slowed": slowed, "delay": delay[slowed],
-              "rectangles": np.full((len(done), 2, 4, 2), np.nan)}
+    record = Handled(done, np.full(len(done), YIELD), radius - done.d_min,
+                     delay[slowed] * np.maximum(speed, params.min_speed), slowed,
+                     delay[slowed], np.full((len(done), 2, 4, 2), np.nan))
     return tracks, events, record
 
 
@@ -234,21 +265,17 @@ def batches(events: Collisions, pad: float) -> np.ndarray:
 def _handle(tracks: Tracks, events: Collisions, radius: float, strategy: str,
             attempts: dict[tuple[int, int], int], params: RelaxParams,
             obstacles: ObstacleField | None, movable: np.ndarray | None,
-            reference: Tracks) -> tuple[Tracks, dict]:
+            reference: Tracks) -> tuple[Tracks, Handled]:
     """Choose a strategy per collision and make the moves of one iteration, batch by batch.
 
     Returns
     -------
     tracks : Tracks
         With the moved points and warped times (rebuilt when times changed).
-    record : dict
+    record : Handled
         One entry of :attr:`RelaxLog.handled`.
     """
-    n_events = len(events)
-    record = {"events": events, "strategy": np.full(n_events, CLEARED),
-              "spatial_cost": np.zeros(n_events), "temporal_cost": np.full(n_events, np.inf),
-              "slowed": np.full(n_events, -1), "delay": np.zeros(n_events),
-              "rectangles": np.full((n_events, 2, 4, 2), np.nan)}
+    record = Handled.undecided(events)
     batch = batches(events, params.ramp[1])
     for b in range(batch.max() + 1):
         index = np.flatnonzero(batch == b)
@@ -264,7 +291,7 @@ def _handle(tracks: Tracks, events: Collisions, radius: float, strategy: str,
     return tracks, record
 
 
-def _handle_batch(tracks: Tracks, events: Collisions, index: np.ndarray, record: dict,
+def _handle_batch(tracks: Tracks, events: Collisions, index: np.ndarray, record: Handled,
                   radius: float, strategy: str, attempts: dict[tuple[int, int], int],
                   params: RelaxParams, obstacles: ObstacleField | None,
                   movable: np.ndarray | None, reference: Tracks) -> Tracks:
@@ -275,7 +302,7 @@ def _handle_batch(tracks: Tracks, events: Collisions, index: np.ndarray, record:
     plan = local_cages(tracks, events, radius, tries, params, obstacles)
     group = plan.members.reshape(-1, 2)
     spatial_cost = group.sum(axis=1) * (radius - events.d_min) / 2.0
-    record["spatial_cost"][index] = spatial_cost
+    record.spatial_cost[index] = spatial_cost
     choice = np.full(n_events, SPATIAL)
     warps = None
     if strategy != "spatial":
@@ -285,7 +312,7 @@ def _handle_batch(tracks: Tracks, events: Collisions, index: np.ndarray, record:
         fallback = NONE if strategy == "temporal" else SPATIAL
         # The slowed character's coherent neighbours would have to slow down too.
         temporal_cost = options.cost * group[np.arange(n_events), np.maximum(options.side, 0)]
-        record["temporal_cost"][index] = temporal_cost
+        record.temporal_cost[index] = temporal_cost
         wanted = (options.side >= 0) & ((strategy == "temporal")
                                         | (temporal_cost < params.prefer_space * spatial_cost))
         choice = np.where(wanted, TEMPORAL, fallback)
@@ -305,9 +332,9 @@ def _handle_batch(tracks: Tracks, events: Collisions, index: np.ndarray, record:
         keep = np.isin(owner, chars[ok])
         warps = (frames[keep], times[keep])
         temporal = np.setdiff1d(temporal, refused)
-        record["slowed"][index[temporal]] = np.where(options.side[temporal] == 0,
-                                                     events.a[temporal], events.b[temporal])
-        record["delay"][index[temporal]] = options.delay[temporal]
+        record.slowed[index[temporal]] = np.where(options.side[temporal] == 0,
+                                                  events.a[temporal], events.b[temporal])
+        record.delay[index[temporal]] = options.delay[temporal]
     spatial = np.flatnonzero(choice == SPATIAL)
     if len(spatial):
         chosen = np.isin(plan.cage // 2, spatial)
@@ -315,11 +342,11 @@ def _handle_batch(tracks: Tracks, events: Collisions, index: np.ndarray, record:
         shift, rect = cage_displacement(tracks, moved, movable, obstacles, reference,
                                         params.progress, params.stand_speed)
         tracks.points[...] += shift
-        record["rectangles"].reshape(-1, 4, 2)[2 * index[spatial, None] + np.array([0, 1])] = \
+        record.rectangles.reshape(-1, 4, 2)[2 * index[spatial, None] + np.array([0, 1])] = \
             rect.reshape(-1, 2, 4, 2)
         for e in spatial:
             attempts[keys[e]] = attempts.get(keys[e], 0) + 1
-    record["strategy"][index] = choice
+    record.strategy[index] = choice
     if warps is not None and len(warps[0]):
         tracks.times[warps[0]] = warps[1]
         tracks = Tracks.build(tracks.points, tracks.times, tracks.offsets)
