@@ -186,8 +186,14 @@ def test_the_report_names_every_collision_and_choice(crossing, crossing_resolved
     assert all(np.asarray(c["cages"]).shape == (2, 4, 2) for c in choices if c["strategy"] == "spatial")
     assert all(c["slowed"] in ids and c["delay_s"] > 0 for c in choices
                if c["strategy"] in ("temporal", "yield"))
-    # Only auto lets groups yield to each other, before any cage.
-    assert (report["strategy_counts"]["yield"] > 0) == (report["strategy"] == "auto")
+    # Only auto lets groups yield to each other, before any cage, and at r = 0.3 it does
+    # not: pushing alone clears the crossing within 1.5 m (issue 14).
+    assert report["strategy_counts"]["yield"] == 0
+    if report["strategy"] == "auto":
+        assert report["auto"] == {"chosen": "push", "max_push_m": 1.5,
+                                  "push_trial": {"iterations": report["iterations"],
+                                                 "abandoned": False}}
+        assert report["waits"]["max_s"] == 0.0 and report["deviation"]["max_m"] <= 1.5
     assert 1 <= report["iterations"] <= 50 and report["wall_ms"] > 0
     warps = report["strategy_counts"]["temporal"] + report["strategy_counts"]["yield"]
     assert (report["time_shift"]["max_s"] == 0.0) == (warps == 0)
@@ -236,6 +242,17 @@ def test_real_crowds_are_resolved_at_half_a_metre(name, expected, request):
     assert report["converged"] and report["collisions"]["left"] == 0
     # A local fix: most points stay where they were.
     assert report["deviation"]["mean_m"] < 0.2 and report["deviation"]["max_m"] < 1.0
+
+
+@pytest.mark.parametrize("name", ["hermes", "students"])
+def test_auto_clears_real_crowds_by_pushing_alone_so_nobody_waits(name, request):
+    """Issue 14: where pushing alone clears within ``max_push`` (1.5 m), nobody waits."""
+    scene = request.getfixturevalue(name)
+    points, times, report = avoid_collisions(scene, 0.5, strategy="auto")
+    assert report["auto"]["chosen"] == "push" and report["converged"]
+    assert np.array_equal(times, scene.times) and report["waits"]["waiting"] == 0
+    assert close_pairs(scene, points, times, 0.5) == set()
+    assert report["deviation"]["max_m"] <= 1.5
 
 
 # -- obstacles -----------------------------------------------------------------------------
@@ -377,7 +394,9 @@ def test_a_head_on_pair_is_resolved_by_slowing_one_down():
 
 def test_auto_chooses_per_collision_and_says_why():
     scene = head_on_pair()
-    _, _, report = avoid_collisions(scene, 0.5, strategy="auto")
+    # max_push 0: pushing alone is never enough, so auto decides per collision.
+    _, _, report = avoid_collisions(scene, 0.5, strategy="auto", max_push=0.0)
+    assert report["auto"]["chosen"] == "wait" and report["auto"]["push_trial"]["abandoned"]
     first = report["choices"][0]
     assert first["strategy"] in ("spatial", "temporal")
     rule = RelaxParams().prefer_space
@@ -393,6 +412,7 @@ def test_auto_chooses_per_collision_and_says_why():
     ({"radius": 0.5, "max_iterations": 0}, "max_iterations"),
     ({"radius": 0.5, "max_iterations": 2.5}, "max_iterations"),
     ({"radius": 0.5, "strategy": "magic"}, "strategy"),
+    ({"radius": 0.5, "max_push": -1.0}, "max_push"), ({"radius": 0.5, "max_push": float("nan")}, "max_push"),
 ])
 def test_bad_parameters_are_refused_in_one_line(kwargs, message):
     scene = head_on_pair()
@@ -417,10 +437,15 @@ def test_cancel_stops_with_everything_unchanged_and_progress_is_reported():
     with pytest.raises(Cancelled):
         avoid_collisions(scene, 0.5, progress=lambda done, total: calls.append((done, total)),
                          cancel=lambda: len(calls) >= 2)
-    assert records_equal(scene, before) and calls == [(0, 50), (1, 50)]
-    calls.clear()
-    avoid_collisions(scene, 0.5, progress=lambda done, total: calls.append((done, total)))
-    assert calls[-1] == (50, 50) and [d for d, _ in calls[:-1]] == list(range(len(calls) - 1))
+    # auto runs up to twice: pushing alone, then with waits (100 iterations at most).
+    assert records_equal(scene, before) and len(calls) == 2 and calls[0] == (0, 100)
+    assert all(total == 100 for _, total in calls)
+    for strategy, total in (("auto", 100), ("spatial", 50)):
+        calls.clear()
+        avoid_collisions(scene, 0.5, strategy=strategy,
+                         progress=lambda done, total: calls.append((done, total)))
+        done = [d for d, _ in calls]
+        assert calls[-1] == (total, total) and done == sorted(done)
 
 
 def test_the_result_is_one_undoable_step_bit_for_bit():

@@ -72,8 +72,10 @@ def test_summary_says_what_changed_in_one_line():
     from crowdcage_app.edit.collision_edit import summary
 
     report = {"radius": 0.3, "pairs_closer_than_r_before": 12, "pairs_closer_than_r_after": 2,
-              "deviation": {"max_m": 0.0}, "time_shift": {"max_s": 1.25, "warped_characters": 1}}
-    assert summary(report) == "12 close pairs -> 2 (r = 0.30 m); 1 walker waits, up to 1.2 s"
+              "deviation": {"max_m": 0.0}, "time_shift": {"max_s": 1.25, "warped_characters": 1},
+              "waits": {"mean_waiting_s": 1.25}}
+    assert summary(report) == ("12 close pairs -> 2 (r = 0.30 m); 1 walker waits, up to 1.2 s "
+                               "(mean 1.2 s)")
     report["time_shift"] = {"max_s": 0.0, "warped_characters": 0}
     report["deviation"] = {"max_m": 0.44}
     assert summary(report) == "12 close pairs -> 2 (r = 0.30 m); paths moved up to 0.4 m"

@@ -572,8 +572,19 @@ def test_resolve_collisions_from_the_menu_is_one_undo_step(crossing, qtbot):
     settle(win, qtbot)
     assert quality.min_distance(win.session.scene, step=0.1) > 0.29
     assert win.windowTitle().endswith("*") or "*" in win.windowTitle()
-    # Walkers that waited end later: playback reaches their last frames, the time-track
-    # view (framing every track before) frames them still, the status bar says what changed.
+    # At r = 0.3 pushing alone clears the crossing within 1.5 m: nobody waits (issue 14).
+    assert np.array_equal(win.session.scene.times, before.times)
+    assert re.fullmatch(r"resolve collisions: \d+ close pairs -> 0 \(r = 0\.30 m\); paths "
+                        r"moved up to [\d.]+ m; nobody waits \(pushing alone stayed within "
+                        r"1\.5 m\)", win.statusBar().currentMessage())
+    key(win, Key.Key_Z, CTRL)
+    assert records_equal(win.session.scene, before)
+    # With "Push alone up to" 0 walkers wait: those end later, playback reaches their
+    # last frames, the time-track view (framing every track before) frames them still,
+    # and the status bar says what changed.
+    win.params_panel.boxes["Push alone up to (m)"].setValue(0.0)
+    win.actions["resolve"].trigger()
+    settle(win, qtbot)
     end = float(win.session.scene.times.max())
     assert end > before.times.max() + 1.0
     win.set_time(end + 100.0)
@@ -581,7 +592,8 @@ def test_resolve_collisions_from_the_menu_is_one_undo_step(crossing, qtbot):
     shown = win.track.viewbox.viewRange()[0]
     assert shown[0] <= before.times.min() and shown[1] >= end
     assert re.fullmatch(r"resolve collisions: \d+ close pairs -> 0 \(r = 0\.30 m\); .*"
-                        r"\d+ walkers wait, up to [\d.]+ s", win.statusBar().currentMessage())
+                        r"\d+ walkers wait, up to [\d.]+ s \(mean [\d.]+ s\)",
+                        win.statusBar().currentMessage())
     key(win, Key.Key_Z, CTRL)
     assert records_equal(win.session.scene, before)
     assert win.t1 == before.times.max()

@@ -31,6 +31,8 @@ __all__ = ["Cancelled", "CollisionError", "avoid_collisions",
 
 _OUTCOME = {SPATIAL: "spatial", TEMPORAL: "temporal", NONE: "none", CLEARED: "cleared",
             YIELD: "yield"}
+#: ``auto`` keeps a push-only result that moves no point farther than this (metres).
+MAX_PUSH = 1.5
 #: What to do with the cages of an overlap afterwards (the session builds them).
 KEEP = ("original", "merged")
 
@@ -42,7 +44,7 @@ class Cancelled(Exception):
 def avoid_collisions(scene: Scene, radius: float, max_iterations: int = 50,
                      obstacles_only: bool = False, strategy: str = "auto",
                      progress: Callable[[int, int], None] | None = None,
-                     cancel: Callable[[], bool] | None = None
+                     cancel: Callable[[], bool] | None = None, max_push: float = MAX_PUSH
                      ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     """Resolve collisions between characters and with obstacles, without touching ``scene``.
 
@@ -59,11 +61,15 @@ def avoid_collisions(scene: Scene, radius: float, max_iterations: int = 50,
         Only push characters out of obstacles (collisions are still reported).
     strategy : {"auto", "spatial", "temporal"}
         Per collision: local cages (the paper), a local slow-down (time warp), or
-        whichever deviates less (see :mod:`crowdcage_app.solve.collision_resolve`).
+        ``auto``: pushing alone when that clears every collision with no point moved
+        more than ``max_push``, so that nobody waits; else walkers may also wait (see
+        :mod:`crowdcage_app.solve.collision_resolve`).
     progress : callable, optional
         ``progress(done, total)``, called before every iteration and once at the end.
     cancel : callable, optional
         Polled before every iteration; True aborts with :class:`Cancelled`.
+    max_push : float
+        Metres, >= 0 (``inf``: any push that clears): see ``strategy``.
 
     Returns
     -------
@@ -79,16 +85,16 @@ def avoid_collisions(scene: Scene, radius: float, max_iterations: int = 50,
         A bad parameter (one line, before any work).
     Cancelled
     """
-    _check(scene, radius, max_iterations, strategy)
+    _check(scene, radius, max_iterations, strategy, max_push)
     return _run(scene, float(radius), int(max_iterations), obstacles_only, strategy,
-                None, None, progress, cancel)
+                None, None, progress, cancel, float(max_push))
 
 
 def resolve_cage_overlap(scene: Scene, cage_ids: Sequence[str], radius: float,
                          max_iterations: int = 50, strategy: str = "spatial",
                          keep: str = "original",
                          progress: Callable[[int, int], None] | None = None,
-                         cancel: Callable[[], bool] | None = None
+                         cancel: Callable[[], bool] | None = None, max_push: float = MAX_PUSH
                          ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     """Resolve the collisions between the characters of cages laid over each other.
 
@@ -103,7 +109,7 @@ def resolve_cage_overlap(scene: Scene, cage_ids: Sequence[str], radius: float,
         Read only.
     cage_ids : sequence of str
         At least two spatial cages of the scene.
-    radius, max_iterations, strategy, progress, cancel
+    radius, max_iterations, strategy, progress, cancel, max_push
         As :func:`avoid_collisions`.
     keep : {"original", "merged"}
         For further editing afterwards: rebuild the original cages around their moved
@@ -116,7 +122,7 @@ def resolve_cage_overlap(scene: Scene, cage_ids: Sequence[str], radius: float,
         ``cage_ids`` and the ascending ``point_indices`` of all their points (what a
         merged cage encloses).
     """
-    _check(scene, radius, max_iterations, strategy)
+    _check(scene, radius, max_iterations, strategy, max_push)
     if keep not in KEEP:
         raise CollisionError(f"keep: {keep!r} is not one of {KEEP}")
     ids = list(cage_ids)
@@ -138,7 +144,7 @@ def resolve_cage_overlap(scene: Scene, cage_ids: Sequence[str], radius: float,
     active = np.zeros(scene.n_characters, dtype=bool)
     active[np.searchsorted(scene.offsets, index, side="right") - 1] = True
     points, times, report = _run(scene, float(radius), int(max_iterations), False, strategy,
-                                 movable, active, progress, cancel)
+                                 movable, active, progress, cancel, float(max_push))
     report["cages"] = {"keep": keep, "cage_ids": ids, "point_indices": index.tolist()}
     return points, times, report
 
@@ -148,8 +154,9 @@ def summary(report: dict[str, Any]) -> str:
 
     >>> summary({"radius": 0.5, "pairs_closer_than_r_before": 559,
     ...          "pairs_closer_than_r_after": 0, "deviation": {"max_m": 3.23},
-    ...          "time_shift": {"max_s": 11.5, "warped_characters": 85}})
-    '559 close pairs -> 0 (r = 0.50 m); paths moved up to 3.2 m; 85 walkers wait, up to 11.5 s'
+    ...          "time_shift": {"max_s": 11.5, "warped_characters": 85},
+    ...          "waits": {"mean_waiting_s": 5.3}})
+    '559 close pairs -> 0 (r = 0.50 m); paths moved up to 3.2 m; 85 walkers wait, up to 11.5 s (mean 5.3 s)'
     """
     before, after = report["pairs_closer_than_r_before"], report["pairs_closer_than_r_after"]
     parts = [f"{before} close pairs -> {after} (r = {report['radius']:.2f} m)"]
@@ -158,7 +165,11 @@ def summary(report: dict[str, Any]) -> str:
     warped = report["time_shift"]["warped_characters"]
     if warped:
         who = "1 walker waits" if warped == 1 else f"{warped} walkers wait"
-        parts.append(f"{who}, up to {report['time_shift']['max_s']:.1f} s")
+        parts.append(f"{who}, up to {report['time_shift']['max_s']:.1f} s "
+                     f"(mean {report['waits']['mean_waiting_s']:.1f} s)")
+    elif report.get("auto", {}).get("chosen") == "push":
+        parts.append(f"nobody waits (pushing alone stayed within "
+                     f"{report['auto']['max_push_m']:.1f} m)")
     return "; ".join(parts)
 
 
@@ -214,7 +225,8 @@ def bench_collisions(scene_path: str | Path = "sample_scenes/crossing.crowd",
 
 
 # -- internals ----------------------------------------------------------------------------
-def _check(scene: Scene, radius: Any, max_iterations: Any, strategy: Any) -> None:
+def _check(scene: Scene, radius: Any, max_iterations: Any, strategy: Any,
+           max_push: Any = MAX_PUSH) -> None:
     """One-line :class:`CollisionError` for the first bad parameter."""
     if (isinstance(radius, bool) or not isinstance(radius, numbers.Real)
             or not math.isfinite(radius) or radius <= 0):
@@ -224,6 +236,10 @@ def _check(scene: Scene, radius: Any, max_iterations: Any, strategy: Any) -> Non
         raise CollisionError(f"max_iterations: must be an integer >= 1, got {max_iterations!r}")
     if strategy not in STRATEGIES:
         raise CollisionError(f"strategy: {strategy!r} is not one of {STRATEGIES}")
+    if (isinstance(max_push, bool) or not isinstance(max_push, numbers.Real)
+            or math.isnan(max_push) or max_push < 0):
+        raise CollisionError(f"max_push: must be a distance >= 0 in metres (inf: any), "
+                             f"got {max_push!r}")
     if scene.n_characters == 0:
         raise CollisionError("scene: has no characters, so nothing can collide")
     if not (np.isfinite(scene.points).all() and np.isfinite(scene.times).all()):
@@ -232,9 +248,46 @@ def _check(scene: Scene, radius: Any, max_iterations: Any, strategy: Any) -> Non
 
 def _run(scene: Scene, radius: float, max_iterations: int, obstacles_only: bool, strategy: str,
          movable: np.ndarray | None, active: np.ndarray | None,
-         progress: Callable[[int, int], None] | None, cancel: Callable[[], bool] | None
-         ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+         progress: Callable[[int, int], None] | None, cancel: Callable[[], bool] | None,
+         max_push: float = MAX_PUSH) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+    """One run; ``auto`` first tries pushing alone within ``max_push`` (see
+    :func:`avoid_collisions`) and reports what it chose in ``report["auto"]``."""
     start = time.perf_counter()
+    trial = None
+    runs = 2 if strategy == "auto" and not obstacles_only else 1
+    total = runs * max_iterations
+
+    def stage(k: int) -> Callable[[int, int], None] | None:
+        """Progress of the ``k``-th run as part of all ``runs``."""
+        return None if progress is None else (lambda done, _: progress(k * max_iterations + done,
+                                                                       total))
+    if runs == 2:
+        points, times, trial = _relax(scene, radius, max_iterations, False, "spatial", movable,
+                                      active, stage(0), cancel, max_push)
+    if trial is not None and trial.converged:
+        log = trial
+    else:
+        points, times, log = _relax(scene, radius, max_iterations, obstacles_only, strategy,
+                                    movable, active, stage(runs - 1), cancel,
+                                    found=None if trial is None else trial.found)
+    if progress is not None:
+        progress(total, total)
+    report = _report(scene, points, times, log, radius, strategy, obstacles_only)
+    if trial is not None:
+        report["auto"] = {"chosen": "push" if log is trial else "wait", "max_push_m": max_push,
+                          "push_trial": {"iterations": trial.iterations,
+                                         "abandoned": trial.abandoned}}
+    report["wall_ms"] = (time.perf_counter() - start) * 1e3
+    return points, times, report
+
+
+def _relax(scene: Scene, radius: float, max_iterations: int, obstacles_only: bool, strategy: str,
+           movable: np.ndarray | None, active: np.ndarray | None,
+           progress: Callable[[int, int], None] | None, cancel: Callable[[], bool] | None,
+           max_deviation: float = np.inf, found: Collisions | None = None
+           ) -> tuple[np.ndarray, np.ndarray, RelaxLog]:
+    """:func:`~crowdcage_app.solve.collision_resolve.relax` on the scene, with the
+    progress and cancel callbacks."""
 
     def on_iteration(done: int, total: int) -> None:
         if cancel is not None and cancel():
@@ -245,15 +298,10 @@ def _run(scene: Scene, radius: float, max_iterations: int, obstacles_only: bool,
 
     field = (ObstacleField.build(scene.obstacles.points, scene.obstacles.offsets, radius)
              if len(scene.obstacles) else None)
-    points, times, log = relax(scene.points, scene.times, scene.offsets, radius, max_iterations,
-                               obstacles=field, obstacles_only=obstacles_only, strategy=strategy,
-                               movable=movable, active=active, params=RelaxParams(),
-                               on_iteration=on_iteration)
-    if progress is not None:
-        progress(max_iterations, max_iterations)
-    report = _report(scene, points, times, log, radius, strategy, obstacles_only)
-    report["wall_ms"] = (time.perf_counter() - start) * 1e3
-    return points, times, report
+    return relax(scene.points, scene.times, scene.offsets, radius, max_iterations,
+                 obstacles=field, obstacles_only=obstacles_only, strategy=strategy,
+                 movable=movable, active=active, params=RelaxParams(),
+                 on_iteration=on_iteration, max_deviation=max_deviation, found=found)
 
 
 def _events(scene: Scene, events: Collisions) -> list[dict[str, Any]]:
@@ -308,6 +356,18 @@ def _choices(scene: Scene, handled: list[Handled]) -> list[dict[str, Any]]:
             for k, x, y, tm, d, o, sc, tc, sl, dl, rc in columns]
 
 
+def _waits(scene: Scene, times: np.ndarray) -> dict[str, Any]:
+    """How long the characters wait: each one's largest time shift (its frames run late
+    by that at most), ``max_s``, ``mean_s`` over all characters, ``mean_waiting_s``
+    over those that wait, and their count ``waiting``."""
+    per = np.zeros(scene.n_characters)
+    np.maximum.at(per, scene.point_character(), np.abs(times - scene.times))
+    waiting = per > 0
+    return {"max_s": float(per.max(initial=0.0)), "mean_s": float(per.mean()) if len(per) else 0.0,
+            "mean_waiting_s": float(per[waiting].mean()) if waiting.any() else 0.0,
+            "waiting": int(waiting.sum())}
+
+
 def _report(scene: Scene, points: np.ndarray, times: np.ndarray, log: RelaxLog, radius: float,
             strategy: str, obstacles_only: bool) -> dict[str, Any]:
     """The JSON-able report of one run.
@@ -320,6 +380,7 @@ def _report(scene: Scene, points: np.ndarray, times: np.ndarray, log: RelaxLog, 
     slowed character and delay, the two cage rectangles); ``strategy_counts``;
     ``deviation`` (``mean_m`` over all points, ``mean_moved_m``, ``max_m``,
     ``moved_points``); ``time_shift`` (``max_s``, ``mean_s``, ``warped_characters``);
+    ``waits`` (:func:`_waits`);
     ``obstacles`` (``runs_pushed``, ``points_left``, ``characters_left`` ids);
     ``pairs_closer_than_r_before`` / ``_after``; ``stale_cages``.
     """
@@ -349,6 +410,7 @@ def _report(scene: Scene, points: np.ndarray, times: np.ndarray, log: RelaxLog, 
                       "moved_points": int((moved > 0).sum())},
         "time_shift": {"max_s": float(shift.max()), "mean_s": float(shift.mean()),
                        "warped_characters": int(len(np.unique(owner[shift > 0])))},
+        "waits": _waits(scene, times),
         "obstacles": {"runs_pushed": log.obstacle_runs, "points_left": int(len(log.obstacle_left)),
                       "characters_left": [int(ids[c]) for c in obstacle_chars]},
         "pairs_closer_than_r_before": int(len(log.found.pairs())),

@@ -37,7 +37,8 @@ OPS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "sort_tracks": (("key",), ("angle", "cage", "order")),
     "delete": (("cage",), ()),
     "set_cage": (("cage", "boundary_interactions"), ()),
-    "avoid_collisions": ((), ("radius", "max_iterations", "obstacles_only", "strategy")),
+    "avoid_collisions": ((), ("radius", "max_iterations", "obstacles_only", "strategy",
+                              "max_push")),
     "resolve_overlap": (("cages",), ("radius", "keep", "strategy")),
     "undo": ((), ()),
     "redo": ((), ()),
@@ -106,7 +107,8 @@ def _apply(session: EditSession, op: dict[str, Any]) -> Any:
         return session.avoid_collisions(radius=op.get("radius"),
                                         max_iterations=op.get("max_iterations"),
                                         obstacles_only=bool(op.get("obstacles_only", False)),
-                                        strategy=op.get("strategy"))
+                                        strategy=op.get("strategy"),
+                                        max_push=op.get("max_push"))
     if name == "resolve_overlap":
         return session.resolve_overlap(op["cages"], radius=op.get("radius"),
                                        keep=op.get("keep", "original"), strategy=op.get("strategy"))

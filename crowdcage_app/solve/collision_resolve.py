@@ -106,6 +106,8 @@ class RelaxLog:
         Runs of frames pushed out of obstacles, over all iterations.
     obstacle_left : (k,) int64
         Points still closer than the clearance to an obstacle.
+    abandoned : bool
+        A point moved farther than ``max_deviation``: stopped there.
     """
 
     found: Collisions
@@ -115,6 +117,7 @@ class RelaxLog:
     handled: list["Handled"] = field(default_factory=list)
     obstacle_runs: int = 0
     obstacle_left: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    abandoned: bool = False
 
 
 def relax(points: np.ndarray, times: np.ndarray, offsets: np.ndarray, radius: float,
@@ -122,7 +125,8 @@ def relax(points: np.ndarray, times: np.ndarray, offsets: np.ndarray, radius: fl
           obstacles_only: bool = False, strategy: str = "auto",
           movable: np.ndarray | None = None, active: np.ndarray | None = None,
           params: RelaxParams = RelaxParams(),
-          on_iteration: Callable[[int, int], None] | None = None
+          on_iteration: Callable[[int, int], None] | None = None,
+          max_deviation: float = np.inf, found: Collisions | None = None
           ) -> tuple[np.ndarray, np.ndarray, RelaxLog]:
     """Push characters apart and out of obstacles until no collision is left.
 
@@ -148,6 +152,12 @@ def relax(points: np.ndarray, times: np.ndarray, offsets: np.ndarray, radius: fl
     on_iteration : callable, optional
         ``on_iteration(done, total)`` before each iteration; whatever it raises
         aborts the relaxation (nothing outside changes).
+    max_deviation : float
+        Metres: stop, unconverged (``log.abandoned``), as soon as a point has moved
+        farther than this from its input position.
+    found : Collisions, optional
+        The input's collisions at ``radius`` (``log.found`` of an earlier call on the
+        same input and ``active``), not detected again.
 
     Returns
     -------
@@ -161,7 +171,8 @@ def relax(points: np.ndarray, times: np.ndarray, offsets: np.ndarray, radius: fl
     reference = Tracks.build(np.array(points, dtype=np.float64), np.array(times, dtype=np.float64),
                              offsets)
     tracks = Tracks.build(reference.points.copy(), reference.times.copy(), offsets)
-    log = RelaxLog(found=detect_collisions(tracks, radius, params.step, active))
+    log = RelaxLog(found=found if found is not None
+                   else detect_collisions(tracks, radius, params.step, active))
     attempts: dict[tuple[int, int], int] = {}
     # `events` are the collisions of the tracks as they are while `fresh`: a detection
     # is only repeated after something moved.
@@ -192,10 +203,15 @@ def relax(points: np.ndarray, times: np.ndarray, offsets: np.ndarray, radius: fl
         log.handled.append(record)
         if (record.strategy == NONE).all() and clear:
             break   # nothing can be done about the collisions that are left
+        if np.isfinite(max_deviation) and (np.hypot(*(tracks.points - reference.points).T)
+                                           > max_deviation).any():
+            log.abandoned = True
+            break
     log.left = events if fresh else detect_collisions(tracks, radius, params.step, active)
     if obstacles is not None:
         log.obstacle_left = np.flatnonzero(too_close(tracks, obstacles, None, active))
-    log.converged = len(log.obstacle_left) == 0 and (obstacles_only or len(log.left) == 0)
+    log.converged = (not log.abandoned and len(log.obstacle_left) == 0
+                     and (obstacles_only or len(log.left) == 0))
     return tracks.points, tracks.times, log
 
 

@@ -42,6 +42,10 @@ _FIELDS = (
     ("Collision radius (m)", lambda p: p.collision_radius,
      lambda p, v: setattr(p, "collision_radius", v),
      0.05, 10.0, 0.05, 2, "Characters closer than this collide"),
+    ("Push alone up to (m)", lambda p: p.collision_max_push,
+     lambda p, v: setattr(p, "collision_max_push", v), 0.0, 100.0, 0.25, 2,
+     "auto collision strategy: when pushing in space alone clears every collision with no "
+     "path moved farther than this, nobody waits"),
     (HISTORY_STEPS, lambda p: p.history_steps, lambda p, v: setattr(p, "history_steps", int(v)),
      1, 10000, 10, 0, "Undo steps kept; the oldest go first"),
     (HISTORY_MB, lambda p: p.history_mb, lambda p, v: setattr(p, "history_mb", float(v)),

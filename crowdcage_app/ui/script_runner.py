@@ -88,8 +88,8 @@ def _apply(window, op: dict) -> None:
         options = {f: op[f] for f in ("angle", "cage", "order") if f in op}
         editor.sort_tracks(op["key"], **options)
     elif name == "avoid_collisions":
-        options = {f: op[f] for f in ("radius", "max_iterations", "obstacles_only", "strategy")
-                   if f in op}
+        options = {f: op[f] for f in ("radius", "max_iterations", "obstacles_only", "strategy",
+                                      "max_push") if f in op}
         editor.resolve_collisions(**options)
     else:
         method, fields = _EDITOR_OPS[name]
