@@ -15,7 +15,9 @@ from crowdcage_app.scene.model import Scene, SceneError
 
 from strategies import simple_scene
 
-any_float = st.floats(allow_nan=False, allow_infinity=False)  # subnormals, -0.0, 1e308
+# Subnormals, -0.0 and the ends of the ranges a scene allows (scene/limits.py).
+coordinate = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)
+any_time = st.floats(min_value=-1e7, max_value=1e7, allow_nan=False)
 
 
 def same_paths(a: Scene, b: Scene) -> bool:
@@ -57,10 +59,10 @@ def path_scenes(draw) -> Scene:
     sizes = draw(st.lists(st.integers(1, 8), min_size=n, max_size=n))
     offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
     p = int(offsets[-1])
-    points = np.array(draw(st.lists(st.tuples(any_float, any_float), min_size=p, max_size=p)),
+    points = np.array(draw(st.lists(st.tuples(coordinate, coordinate), min_size=p, max_size=p)),
                       dtype=np.float64).reshape(p, 2)
     # Unique by ==, so sorting makes them strictly increasing (0.0 and -0.0 are not both drawn).
-    times = np.concatenate([sorted(draw(st.lists(any_float, min_size=s, max_size=s, unique=True)))
+    times = np.concatenate([sorted(draw(st.lists(any_time, min_size=s, max_size=s, unique=True)))
                             for s in sizes]).astype(np.float64)
     ids = np.array(draw(st.lists(st.integers(-2**53, 2**53), min_size=n, max_size=n, unique=True)),
                    dtype=np.int64)

@@ -98,7 +98,7 @@ def test_interactions_inside_the_cage_are_kept_on_real_data():
 
 
 @pytest.mark.parametrize("handles, message", [
-    ([{"vertex": 0, "to": [float("nan"), 0.0]}], "two finite numbers"),
+    ([{"vertex": 0, "to": [float("nan"), 0.0]}], r"two numbers within \+-1e\+07"),
     ([{"vertex": 999, "to": [0.0, 0.0]}], "vertices 0..39"),
     ([{"to": [0.0, 0.0]}], "exactly one of 'vertex' or 'point'"),
     ([], "at least one handle"),

@@ -21,6 +21,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from ..scene.limits import COLLISION_RADIUS, MAX_ITERATIONS
 from ..scene.model import Scene
 from ..solve.collision_detect import Collisions, CollisionError, ObstacleField, expand_ranges
 from ..solve.collision_resolve import (CLEARED, NONE, SPATIAL, STRATEGIES, TEMPORAL, YIELD,
@@ -228,12 +229,16 @@ def bench_collisions(scene_path: str | Path = "sample_scenes/crossing.crowd",
 def _check(scene: Scene, radius: Any, max_iterations: Any, strategy: Any,
            max_push: Any = MAX_PUSH) -> None:
     """One-line :class:`CollisionError` for the first bad parameter."""
+    lo, hi = COLLISION_RADIUS
     if (isinstance(radius, bool) or not isinstance(radius, numbers.Real)
-            or not math.isfinite(radius) or radius <= 0):
-        raise CollisionError(f"radius: must be a distance > 0 in metres, got {radius!r}")
+            or not math.isfinite(radius) or not lo < radius <= hi):
+        raise CollisionError(f"radius: must be a distance in ({lo:g}, {hi:g}] metres, "
+                             f"got {radius!r}")
+    lo, hi = MAX_ITERATIONS
     if isinstance(max_iterations, bool) or not isinstance(max_iterations, numbers.Integral) \
-            or max_iterations < 1:
-        raise CollisionError(f"max_iterations: must be an integer >= 1, got {max_iterations!r}")
+            or not lo <= max_iterations <= hi:
+        raise CollisionError(f"max_iterations: must be an integer in [{lo}, {hi}], "
+                             f"got {max_iterations!r}")
     if strategy not in STRATEGIES:
         raise CollisionError(f"strategy: {strategy!r} is not one of {STRATEGIES}")
     if (isinstance(max_push, bool) or not isinstance(max_push, numbers.Real)

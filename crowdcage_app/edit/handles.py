@@ -9,6 +9,7 @@ import numpy as np
 import shapely
 
 from ..geometry.mvc import mean_value_coordinates
+from ..scene.limits import TIME_LIMIT
 from ..scene.model import SceneError
 
 
@@ -75,9 +76,13 @@ def handle_row(handle: Handle, boundary: np.ndarray, cage_id: str) -> np.ndarray
 
 
 def _xy(value, name: str) -> tuple[float, float]:
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.shape != (2,) or not np.isfinite(arr).all():
-        raise EditError(f"handle {name!r} must be two finite numbers, got {value!r}")
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        arr = np.full(0, np.nan)
+    if arr.shape != (2,) or not (np.abs(arr) <= TIME_LIMIT).all():
+        raise EditError(f"handle {name!r} must be two numbers within +-{TIME_LIMIT:g} "
+                        f"(metres, or seconds and rows), got {value!r}")
     return float(arr[0]), float(arr[1])
 
 

@@ -15,7 +15,9 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ..scene.limits import InputError, json_loads
 from ..scene.model import SceneError
+from ..scene.validate import validate
 from . import quality
 from .session import EditSession
 
@@ -48,7 +50,9 @@ OPS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
 def load_script(path: str | Path) -> list[dict[str, Any]]:
     """Read a script file and check its shape (not yet its cage ids)."""
     try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
+        data = json_loads(Path(path).read_bytes(), f"script {path}")
+    except InputError as exc:
+        raise ScriptError(str(exc)) from None
     except OSError as exc:
         raise ScriptError(f"cannot read script {path}: {exc.strerror or exc}") from None
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -129,6 +133,17 @@ def quality_figures(session: EditSession) -> dict[str, Any]:
     return figures
 
 
+def _check_after(session: EditSession, op: dict[str, Any]) -> None:
+    """The scene after an op still obeys the model (times increase on every track...),
+    so that a failure names the op that caused it, not the save at the end."""
+    try:
+        validate(session.scene)
+    except SceneError as exc:
+        hint = ("; a drag op needs its release op, which snaps back into the ranges"
+                if op["op"] == "drag" else "")
+        raise SceneError(f"leaves the scene invalid: {exc}{hint}") from None
+
+
 def run_script(session: EditSession, ops: list[dict[str, Any]],
                progress: Callable[[int, int], None] | None = None) -> list[dict[str, Any]]:
     """Apply ``ops`` in order; return one report entry per op.
@@ -143,6 +158,7 @@ def run_script(session: EditSession, ops: list[dict[str, Any]],
         start = time.perf_counter()
         try:
             result = _apply(session, op)
+            _check_after(session, op)
         except SceneError as exc:
             raise ScriptError(f"op {k} ({op['op']}): {exc}") from None
         except (TypeError, ValueError, KeyError, IndexError) as exc:

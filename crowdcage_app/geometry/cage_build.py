@@ -38,6 +38,7 @@ seconds), unaffected by ``scale``.
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Sequence
 from typing import Any
 
@@ -45,6 +46,7 @@ import numpy as np
 import shapely
 import triangle
 
+from ..scene.limits import MARGIN, MAX_VERTICES, TIME_LIMIT
 from ..scene.model import Cage, SceneError
 from .mvc import mean_value_coordinates
 from .padding import padding_weights
@@ -549,11 +551,7 @@ def lasso_region(lasso: np.ndarray) -> shapely.Geometry:
     -------
     shapely Polygon or MultiPolygon
     """
-    lasso = np.asarray(lasso, dtype=np.float64)
-    if lasso.ndim != 2 or lasso.shape[1] != 2:
-        raise CageError(f"lasso: expected shape (q, 2), got {lasso.shape}")
-    if not np.isfinite(lasso).all():
-        raise CageError("lasso: contains NaN or infinity")
+    lasso = _xy(lasso, "lasso")
     # Repeated points (a mouse that did not move) do not count.
     distinct = len(np.unique(lasso, axis=0))
     if distinct < 3:
@@ -577,10 +575,13 @@ def cage_region(cage: Cage) -> shapely.Geometry:
 
 
 def _check_shape_params(margin: float, max_vertices: int, concavity: float) -> None:
-    if not (np.isfinite(margin) and margin > 0):
-        raise CageError(f"margin: must be a positive distance, got {margin!r}")
-    if isinstance(max_vertices, bool) or not float(max_vertices).is_integer() or max_vertices < 3:
-        raise CageError(f"max_vertices: must be an integer >= 3, got {max_vertices!r}")
+    if not (isinstance(margin, numbers.Real) and MARGIN[0] < margin <= MARGIN[1]):
+        raise CageError(f"margin: must be a distance in ({MARGIN[0]:g}, {MARGIN[1]:g}] (metres, "
+                        f"or scaled seconds and rows), got {margin!r}")
+    lo, hi = MAX_VERTICES
+    if (isinstance(max_vertices, bool) or not isinstance(max_vertices, numbers.Real)
+            or not float(max_vertices).is_integer() or not lo <= max_vertices <= hi):
+        raise CageError(f"max_vertices: must be an integer in [{lo}, {hi}], got {max_vertices!r}")
     if not 0 <= concavity <= 1:
         raise CageError(f"concavity: must lie in [0, 1], got {concavity!r}")
 
@@ -691,9 +692,15 @@ def _offsets(offsets: np.ndarray, n_points: int) -> np.ndarray:
 
 
 def _xy(a: np.ndarray, name: str, finite: bool = True) -> np.ndarray:
+    """``(n, 2)`` float64 of ``a``; with ``finite``, every value within +-TIME_LIMIT
+    (the larger of the coordinate and time ranges: a lasso may be in either space)."""
     a = np.asarray(a, dtype=np.float64)
     if a.ndim != 2 or a.shape[1] != 2:
         raise CageError(f"{name}: expected shape (n, 2), got {a.shape}")
     if finite and not np.isfinite(a).all():
         raise CageError(f"{name}: contains NaN or infinity")
+    if finite and not (np.abs(a) <= TIME_LIMIT).all():
+        bad = a[np.argwhere(~(np.abs(a) <= TIME_LIMIT))[0][0]]
+        raise CageError(f"{name}: point {bad.tolist()} is outside +-{TIME_LIMIT:g} "
+                        f"(metres, or seconds and rows)")
     return a

@@ -26,12 +26,16 @@ import numpy as np
 
 from .. import __version__
 from .atomic import atomic_write
+from .limits import InputError, check_npy_header, json_loads
 from .model import Cage, Clip, Obstacles, Scene, SceneError, SpatialInteractions, TemporalInteractions
 from .validate import validate
 
 FORMAT_NAME = "crowdcage-scene"
 FORMAT_VERSION = 1
 MANIFEST = "manifest.json"
+#: A member may expand at most this many times its stored size (CrowdCage stores
+#: arrays uncompressed: 1x), so a forged zip cannot make a load decompress gigabytes.
+_MAX_EXPANSION = 100
 # A fixed timestamp makes the same scene produce the same bytes (diffable sample files).
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 _RECORDS = {cls.__name__: cls for cls in
@@ -139,13 +143,24 @@ def load_scene(path: str | os.PathLike) -> Scene:
         manifest = _read_manifest(zf, source)
 
         def read_array(name: Any, where: str) -> np.ndarray:
+            what = f"{source}: array {name!r} for {where}"
             try:
-                with zf.open(str(name)) as fh:
+                info = zf.getinfo(str(name))
+                if info.file_size > _MAX_EXPANSION * max(info.compress_size, 1) + 2**20:
+                    raise SceneFileError(f"{what} expands {info.compress_size:,} bytes to "
+                                         f"{info.file_size:,}: not a file CrowdCage wrote")
+                with zf.open(info) as fh:
+                    check_npy_header(fh, info.file_size, what)
+                with zf.open(info) as fh:
                     return np.lib.format.read_array(fh, allow_pickle=False)
             except KeyError:
-                raise SceneFileError(f"{source}: array {name!r} for {where} is missing") from None
+                raise SceneFileError(f"{what} is missing") from None
+            except SceneFileError:
+                raise
+            except InputError as exc:
+                raise SceneFileError(str(exc)) from None
             except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
-                raise SceneFileError(f"{source}: array {name!r} for {where} is damaged ({exc})") from None
+                raise SceneFileError(f"{what} is damaged ({exc})") from None
 
         scene = _decode(manifest["scene"], "", read_array)
     if not isinstance(scene, Scene):
@@ -164,7 +179,9 @@ def _read_manifest(zf: zipfile.ZipFile, source: Path) -> dict:
     except (zipfile.BadZipFile, OSError, EOFError) as exc:
         raise SceneFileError(f"{source} is damaged ({exc})") from None
     try:
-        manifest = json.loads(raw)
+        manifest = json_loads(raw, f"{source}: {MANIFEST}")
+    except InputError as exc:
+        raise SceneFileError(str(exc)) from None
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise SceneFileError(f"{source}: {MANIFEST} is not valid JSON ({exc})") from None
     if not isinstance(manifest, dict) or manifest.get("format") != FORMAT_NAME:

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from .limits import COORDINATE_LIMIT, TIME_LIMIT, check_coordinates
 from .model import Cage, Scene, SceneError
 
 
@@ -95,22 +96,25 @@ def validate(scene: Scene) -> Scene:
     if n and (scene.fps <= 0).any():
         c = int(np.flatnonzero(scene.fps <= 0)[0])
         raise SceneError(f"fps: {scene.describe(c)} has frame rate {scene.fps[c]}, must be > 0")
-    for name, values in (("points", scene.points), ("times", scene.times)):
-        finite = np.isfinite(values)
-        bad = np.flatnonzero(~(finite.all(axis=1) if finite.ndim > 1 else finite))
+    for name, values, limit, unit in (("points", scene.points, COORDINATE_LIMIT, "m"),
+                                      ("times", scene.times, TIME_LIMIT, "s")):
+        fine = np.abs(values) <= limit              # False for NaN too
+        bad = np.flatnonzero(~(fine.all(axis=1) if fine.ndim > 1 else fine))
         if len(bad):
             c = _character_of(scene, int(bad[0]))
-            raise SceneError(f"{name}: {scene.describe(c)} has a non-finite value at frame "
+            raise SceneError(f"{name}: {scene.describe(c)} has a value outside +-{limit:g} "
+                             f"{unit} (or not finite) at frame "
                              f"{int(bad[0] - scene.offsets[c])}: {values[bad[0]].tolist()}")
     k = first_time_reversal(scene.times, scene.offsets)
     if k is not None:
         c = _character_of(scene, k)
         frame = k + 1 - int(scene.offsets[c])
         raise SceneError(f"times: {scene.describe(c)} does not increase at frame {frame} "
-                         f"({scene.times[k]!r} s then {scene.times[k + 1]!r} s)")
+                         f"({float(scene.times[k]):g} s then {float(scene.times[k + 1]):g} s)")
     _check_interactions("spatial", scene.spatial, scene)
     _check_interactions("temporal", scene.temporal, scene)
     check_record_arrays("obstacles", scene.obstacles)
+    check_coordinates("obstacles.points", scene.obstacles.points)
     check_offsets("obstacles", scene.obstacles.offsets, len(scene.obstacles.points), 3)
     if len(scene.clip_index) and (
             (scene.clip_index < -1) | (scene.clip_index >= len(scene.clips))).any():
