@@ -28,7 +28,7 @@ from .editor import Editor
 from .jobs import JobRunner
 from .motion_actions import MotionActions
 from .params_panel import HISTORY_MB, HISTORY_STEPS, ParamsPanel
-from .recovery import AUTOSAVE_MS, Recovery, state_dir
+from .recovery import Recovery, autosave_interval_ms, state_dir
 from .solver_thread import SolverThread
 from .spatial_view import SpatialView
 from .tools import ToolController
@@ -98,7 +98,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.timer.setInterval(33)
         self.timer.timeout.connect(self._advance)
         self.autosave_timer = QtCore.QTimer(self)
-        self.autosave_timer.setInterval(AUTOSAVE_MS)
+        self.autosave_timer.setInterval(autosave_interval_ms())
         self.autosave_timer.timeout.connect(self.autosave)
         self.autosave_timer.start()
         self.set_scene(scene, path)

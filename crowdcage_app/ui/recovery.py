@@ -1,7 +1,7 @@
 """Autosave for crash recovery: a copy of an unsaved scene in a recovery folder.
 
 While a scene has unsaved changes the window calls :meth:`Recovery.autosave` every
-minute; the copy is written on a background thread from a snapshot of the scene, so
+minute (``$CROWDCAGE_AUTOSAVE_S`` seconds when set, :func:`autosave_interval_ms`); the copy is written on a background thread from a snapshot of the scene, so
 the UI does not wait for the disk.  Saving the scene, or closing the window without a
 crash (saved or discarded), removes the copy.  A copy still there at the next start
 means the editor did not close normally: the window offers to restore it.
@@ -23,6 +23,29 @@ from ..scene.fileformat import load_scene, save_scene
 from ..scene.model import Scene, SceneError
 
 AUTOSAVE_MS = 60_000
+#: Seconds ``$CROWDCAGE_AUTOSAVE_S`` may set.
+AUTOSAVE_RANGE = (0.1, 86_400.0)
+
+
+def autosave_interval_ms() -> int:
+    """The autosave interval: ``$CROWDCAGE_AUTOSAVE_S`` seconds, else a minute.
+
+    Raises
+    ------
+    SceneError
+        The variable is not a number of seconds in :data:`AUTOSAVE_RANGE`.
+    """
+    text = os.environ.get("CROWDCAGE_AUTOSAVE_S")
+    if text is None:
+        return AUTOSAVE_MS
+    lo, hi = AUTOSAVE_RANGE
+    try:
+        seconds = float(text)
+    except ValueError:
+        seconds = float("nan")
+    if not lo <= seconds <= hi:
+        raise SceneError(f"CROWDCAGE_AUTOSAVE_S: must be seconds in [{lo:g}, {hi:g}], got {text!r}")
+    return int(round(seconds * 1000))
 
 
 def state_dir() -> Path:
