@@ -44,9 +44,9 @@ def test_json_has_every_figure_for_each_row(report, capsys):
         assert r["temporal_snapback_method"] == "qp"
         assert r["laplacian_unknowns"] == 2 * r["points"] and r["laplacian_factor_nnz"] > 0
         assert r["interactions"] > 0 and r["temporal_points"] > 0
-        # The undo step holds the enclosed points' values before and after (one cage
-        # around everyone), and the cage's mesh before: not the gesture.
-        values_mb = 2 * r["points"] * 2 * 8 / 2**20
+        # The undo step holds one copy of the enclosed points' values (the ones the scene
+        # does not have; one cage around everyone) and the cage's mesh: not the gesture.
+        values_mb = r["points"] * 2 * 8 / 2**20
         assert values_mb <= r["undo_mb_per_drag"] <= values_mb + 0.1
     assert data["targets"] == []      # targets are on rows d and e
 
@@ -138,3 +138,18 @@ def test_collision_figure_on_the_crossing(capsys):
     assert figures["collision_ms"] == sorted(figures["collision_runs_ms"])[1] > 0
     assert figures["pairs_closer_than_r_before"] > 0
     assert [t["row"] for t in data["targets"]] == ["crossing"]
+
+
+def test_a_long_session_reports_memory_and_what_the_history_holds(capsys):
+    from crowdcage_app.bench.cli import main
+    from crowdcage_app.bench.session import session_target
+
+    assert main(["--rows", "a", "--session", "6", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    (figures,) = data["sessions"]
+    assert figures["row"] == "a" and figures["gestures"] == 6
+    assert figures["peak_rss_mb"] >= figures["first_peak_rss_mb"] > 0
+    assert figures["history_steps"] == 7 and figures["history_mb"] > 0    # lasso + 6 drags
+    assert data["targets"] == []                  # the target is on row d, 1,000 gestures
+    target = session_target({**figures, "row": "d", "growth_mb": 2000.0})
+    assert not target["met"] and target["limit"] == 1536.0

@@ -381,6 +381,28 @@ def test_unsaved_changes_ask_before_closing_and_a_broken_file_keeps_the_scene(
     messages["answer"]["value"] = QtWidgets.QMessageBox.StandardButton.Discard
 
 
+def test_an_internal_error_autosaves_shows_a_dialog_and_keeps_the_scene(window, qtbot,
+                                                                       monkeypatch):
+    import sys
+
+    from crowdcage_app.ui.app import install_error_dialog
+
+    monkeypatch.setattr(sys, "excepthook", sys.excepthook)    # restored afterwards
+    shown = []
+    monkeypatch.setattr(QtWidgets.QMessageBox, "critical",
+                        lambda parent, title, text: shown.append((title, text)))
+    lasso_block(window, qtbot)
+    kept = window.scene_data.copy()
+    install_error_dialog(window)
+    # What PySide6 does with an exception escaping a slot.
+    sys.excepthook(RuntimeError, RuntimeError("boom"), None)
+    assert shown and shown[0][0] == "Internal error" and "RuntimeError: boom" in shown[0][1]
+    assert "recovery copy was saved" in shown[0][1]
+    copy = window.recovery.copy_path(window.path)
+    assert copy.is_file() and records_equal(load_scene(copy), kept)
+    assert records_equal(window.scene_data, kept) and window.session.history.labels() == ["lasso"]
+
+
 def test_autosave_and_recovery_after_a_crash(window, qtbot, tmp_path, messages):
     lasso_block(window, qtbot)
     window.autosave()

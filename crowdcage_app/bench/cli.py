@@ -14,6 +14,9 @@ object, ``{"repeat": N, "rows": [...], "targets": [...]}``, and nothing else.
 
 ``--gui`` runs the GUI benchmark instead (``crowdcage_app.ui.bench_gui``, offscreen
 Qt; loaded only then, so this module never imports Qt) and prints its figures.
+``--session N`` plays a long editing session of N drags + releases on each row
+instead (:mod:`crowdcage_app.bench.session`: peak memory growth and what the undo
+history holds).
 Exit status: 0, or 2 for bad arguments or a GUI benchmark that is not available.
 """
 
@@ -145,6 +148,28 @@ def run_gui(repeat: int | None, as_json: bool) -> int:
     return 0
 
 
+def run_session(rows: Sequence[str], gestures: int, as_json: bool) -> int:
+    """:func:`~crowdcage_app.bench.session.long_session` on each row, and the growth
+    target on row (d) for sessions of at least 1,000 gestures."""
+    from .session import long_session, session_target
+
+    results, checks = [], []
+    for row in rows:
+        figures = long_session(row, gestures)
+        results.append(figures)
+        if row == "d" and gestures >= 1000:
+            checks.append(session_target(figures))
+        if not as_json:
+            print(" ".join(f"{k}={v:.1f}" if isinstance(v, float) else f"{k}={v}"
+                           for k, v in figures.items()), flush=True)
+    if as_json:
+        print(json.dumps({"sessions": results, "targets": checks}, indent=1))
+    else:
+        for t in checks:
+            print(_target_line(t))
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _Parser(prog=PROG, description=__doc__.split("\n\n")[0])
     parser.add_argument("--rows", default=",".join(DEFAULT_ROWS),
@@ -159,6 +184,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                              "(default 0.5 m; 0 skips it)")
     parser.add_argument("--gui", action="store_true",
                         help="run the GUI benchmark (offscreen Qt) instead of the rows")
+    parser.add_argument("--session", type=int, default=None, metavar="N",
+                        help="instead of the rows' figures, N drags + releases on each row "
+                             "(1..100000): peak memory growth and the undo history")
     args = parser.parse_args(argv)
     rows = [] if args.rows.strip() == "none" else [r.strip() for r in args.rows.split(",")
                                                     if r.strip()]
@@ -173,6 +201,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--repeat must be >= 1, got {args.repeat}")
     if args.gui:
         return run_gui(args.repeat, args.json)
+    if args.session is not None:
+        if not 1 <= args.session <= 100_000 or not rows:
+            parser.error(f"--session must be in 1..100000 with at least one row, got {args.session}")
+        return run_session(rows, args.session, args.json)
     repeat = DEFAULT_REPEAT if args.repeat is None else args.repeat
     results = []
     for row in rows:

@@ -57,34 +57,42 @@ class ReplaceTrackRows(Command):
 class MoveCagePoints(Command):
     """New values for a cage's enclosed points and its deformed mesh.
 
+    The step holds one copy of the values, the ones the scene does not have: it swaps
+    them with the scene's on every do and undo (a linear history undoes a step only
+    when the scene is as the step left it), which halves what a drag costs to keep.
     The commands of one gesture (its drag frames and the release) merge into one undo
-    step: the first keeps the values from before the gesture, the last the values after.
-    A command knows its gesture by number only: holding the gesture itself would keep
-    its solver and update matrix (hundreds of MB on a big crowd) for as long as the
-    step is in the history.
+    step: the first keeps the values from before the gesture, the last leaves the
+    values after in the scene.  A command knows its gesture by number only: holding the
+    gesture itself would keep its solver and update matrix (hundreds of MB on a big
+    crowd) for as long as the step is in the history.
     """
 
     def __init__(self, label: str, gesture: int, field_name: str, indices: np.ndarray,
-                 before: np.ndarray, after: np.ndarray, cage_before: Cage, cage_after: Cage) -> None:
+                 after: np.ndarray, cage_before: Cage, cage_after: Cage) -> None:
         self.label, self.gesture, self.field_name, self.indices = label, gesture, field_name, indices
-        self.before, self.after = before, after
+        self.held = after
         self.cage_before, self.cage_after = cage_before, cage_after
 
-    def _set(self, scene: Scene, values: np.ndarray, cage: Cage) -> None:
-        getattr(scene, self.field_name)[self.indices] = values
+    def _swap(self, scene: Scene, cage: Cage) -> None:
+        values = getattr(scene, self.field_name)
+        current = values[self.indices]           # a copy: fancy indexing
+        values[self.indices] = self.held
+        self.held = current
         scene.cages = [cage if c.id == cage.id else c for c in scene.cages]
         scene.notify(self.field_name)
 
     def do(self, scene: Scene) -> None:
-        self._set(scene, self.after, self.cage_after)
+        self._swap(scene, self.cage_after)
 
     def undo(self, scene: Scene) -> None:
-        self._set(scene, self.before, self.cage_before)
+        self._swap(scene, self.cage_before)
 
     def merge(self, later: Command) -> bool:
         if not (isinstance(later, MoveCagePoints) and later.gesture == self.gesture):
             return False
-        self.after, self.cage_after, self.label = later.after, later.cage_after, later.label
+        # This step holds the values from before the gesture; the later one's (the frame
+        # before it) are dropped.
+        self.cage_after, self.label = later.cage_after, later.label
         return True
 
 

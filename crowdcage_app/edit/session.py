@@ -432,8 +432,8 @@ class EditSession:
                             f"scene unchanged")
         cage = self.cage(gesture.cage.id)
         self.history.push(MoveCagePoints(
-            label, gesture.number, gesture.field, gesture.cage.point_indices, gesture.values_now.copy(),
-            values, gesture.cage, dataclasses.replace(cage, deformed=mesh)),
+            label, gesture.number, gesture.field, gesture.cage.point_indices, values,
+            gesture.cage, dataclasses.replace(cage, deformed=mesh)),
             merge=True)
 
     def drag(self, cage_id: str, handles: Sequence[dict], pins: Sequence[dict] = (),

@@ -149,6 +149,9 @@ class Bvh:
         return bvh
 
 
+#: Largest |value| of a BVH offset or channel (file units, or degrees).
+BVH_VALUE_LIMIT = 1e6
+
 def check_bvh(bvh: Bvh, label: str) -> None:
     """Raise :class:`BvhError` (message starting with ``label``) unless ``bvh`` is consistent."""
     j = bvh.n_joints
@@ -173,12 +176,21 @@ def check_bvh(bvh: Bvh, label: str) -> None:
                        f"{int(bvh.columns[-1])} columns")
     if len(bvh.motion) == 0:
         raise BvhError(f"{label}: no frames")
+    check_values(bvh, label)
+    if not (math.isfinite(bvh.unit_scale) and bvh.unit_scale > 0):
+        raise BvhError(f"{label}: unit scale must be a positive number, got {bvh.unit_scale!r}")
+
+
+def check_values(bvh: Bvh, label: str) -> None:
+    """Offsets and motion finite and within :data:`BVH_VALUE_LIMIT` (one line otherwise)."""
     for what, values in (("offsets", bvh.offsets), ("end offsets", bvh.end_offsets),
                          ("motion", bvh.motion)):
         if not np.isfinite(values).all():
             raise BvhError(f"{label}: non-finite value in {what}")
-    if not (math.isfinite(bvh.unit_scale) and bvh.unit_scale > 0):
-        raise BvhError(f"{label}: unit scale must be a positive number, got {bvh.unit_scale!r}")
+        # Positions in the file's units and angles in degrees: 1e6 is far beyond any
+        # skeleton or turn, and bigger values overflow the forward kinematics.
+        if not (np.abs(values) <= BVH_VALUE_LIMIT).all():
+            raise BvhError(f"{label}: a value in {what} is outside +-{BVH_VALUE_LIMIT:g}")
 
 
 def _depth_first(parents: np.ndarray) -> bool:
@@ -281,6 +293,7 @@ def read_bvh(path: str | os.PathLike, units: str | float = "auto") -> Bvh:
     except UnicodeDecodeError as exc:
         raise BvhError(f"{label} is not a text file (invalid UTF-8 at byte {exc.start})") from None
     bvh = parse_bvh(text, label)
+    check_values(bvh, label)         # before the unit guess measures the skeleton
     if units == "auto":
         bvh.units = guess_units(bvh)
         bvh.unit_scale = UNITS[bvh.units]

@@ -67,9 +67,11 @@ def _encode(value: Any, path: str, arrays: dict[str, np.ndarray]) -> Any:
 
 def _decode(value: Any, where: str, read_array) -> Any:
     if isinstance(value, dict) and "$array" in value:
+        if not isinstance(value["$array"], str):
+            raise SceneFileError(f"{where}: array reference {value['$array']!r} is not a name")
         return read_array(value["$array"], where)
     if isinstance(value, dict) and "$record" in value:
-        cls = _RECORDS.get(value["$record"])
+        cls = _RECORDS.get(value["$record"]) if isinstance(value["$record"], str) else None
         if cls is None or not isinstance(value.get("fields"), dict):
             raise SceneFileError(f"{where}: unknown record type {value.get('$record')!r}")
         known = {f.name for f in dataclasses.fields(cls)}
@@ -80,7 +82,9 @@ def _decode(value: Any, where: str, read_array) -> Any:
         kwargs = {k: _decode(v, f"{where}.{k}" if where else k, read_array) for k, v in fields.items()}
         try:
             return cls(**kwargs)
-        except TypeError as exc:  # a required field is missing
+        except SceneError:
+            raise
+        except (TypeError, ValueError, IndexError, AttributeError) as exc:  # a field missing
             raise SceneFileError(f"{where or 'scene'}: {exc}") from None
     if isinstance(value, list):
         return [_decode(v, f"{where}[{k}]", read_array) for k, v in enumerate(value)]
@@ -136,7 +140,7 @@ def load_scene(path: str | os.PathLike) -> Scene:
         raise SceneFileError(f"{source} is empty, not a CrowdCage scene")
     try:
         zf = zipfile.ZipFile(io.BytesIO(data))
-    except zipfile.BadZipFile:
+    except (zipfile.BadZipFile, ValueError, EOFError, OSError):   # a forged directory too
         raise SceneFileError(f"{source} is not a CrowdCage scene (not a zip archive, "
                              f"or truncated)") from None
     with zf:
@@ -169,6 +173,11 @@ def load_scene(path: str | os.PathLike) -> Scene:
         return validate(scene)
     except SceneError as exc:
         raise SceneFileError(f"{source}: {exc}") from None
+    except (TypeError, ValueError, IndexError, AttributeError) as exc:
+        # Arrays of a shape or kind the checks did not foresee (a 0-d points array):
+        # still one line, naming the file.
+        raise SceneFileError(f"{source}: malformed scene data ({type(exc).__name__}: {exc})") \
+            from None
 
 
 def _read_manifest(zf: zipfile.ZipFile, source: Path) -> dict:
@@ -176,7 +185,7 @@ def _read_manifest(zf: zipfile.ZipFile, source: Path) -> dict:
         raw = zf.read(MANIFEST)
     except KeyError:
         raise SceneFileError(f"{source} is not a CrowdCage scene (no {MANIFEST})") from None
-    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:
         raise SceneFileError(f"{source} is damaged ({exc})") from None
     try:
         manifest = json_loads(raw, f"{source}: {MANIFEST}")

@@ -82,7 +82,7 @@ def validate(scene: Scene) -> Scene:
     n = len(scene.names)
     if not all(isinstance(s, str) for s in scene.names):
         raise SceneError("names: every character name must be a string")
-    p = len(scene.points) if isinstance(scene.points, np.ndarray) else 0
+    p = len(scene.points) if isinstance(scene.points, np.ndarray) and scene.points.ndim else 0
     check_record_arrays("scene", scene, {
         "ids": n, "fps": n, "offsets": n + 1, "clip_index": n, "clip_phase": n, "times": p,
         "track_rows": n},

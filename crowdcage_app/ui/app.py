@@ -16,6 +16,16 @@ from .script_runner import apply_script
 SCREENSHOT_SIZE = (1280, 860)
 
 
+def install_error_dialog(window: MainWindow) -> None:
+    """Uncaught errors in the event loop go to ``window.internal_error`` (and the
+    traceback to stderr) instead of only to the terminal."""
+    def hook(kind, value, tb):
+        sys.__excepthook__(kind, value, tb)
+        if issubclass(kind, Exception):
+            window.internal_error(value)
+    sys.excepthook = hook
+
+
 def run_editor(scene_path: Path, screenshot: Path | None = None, script: Path | None = None,
                state: Path | None = None) -> int:
     """Open ``scene_path`` in the editor.
@@ -34,6 +44,7 @@ def run_editor(scene_path: Path, screenshot: Path | None = None, script: Path | 
     app = QtWidgets.QApplication.instance() or QtWidgets.QApplication(sys.argv[:1])
     app.setApplicationName("CrowdCage")
     window = MainWindow(scene, scene_path, state=state)
+    install_error_dialog(window)
     window.resize(*SCREENSHOT_SIZE)
     window.show()
     app.processEvents()

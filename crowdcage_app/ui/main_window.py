@@ -283,6 +283,18 @@ class MainWindow(QtWidgets.QMainWindow):
     def show_error(self, title: str, text: str) -> None:
         QtWidgets.QMessageBox.warning(self, title, text)
 
+    def internal_error(self, exc: BaseException) -> None:
+        """An error no check foresaw (the editor's ``sys.excepthook``): a recovery copy
+        of the scene first, then a dialog; the scene stays as it is."""
+        if self.dirty:
+            self.recovery.autosave(self.scene_data, self.path)
+            self.recovery.wait()
+        QtWidgets.QMessageBox.critical(
+            self, "Internal error",
+            f"CrowdCage hit an internal error: {type(exc).__name__}: {exc}\n\n"
+            f"The scene is kept as it was{' and a recovery copy was saved' if self.dirty else ''}; "
+            f"save it (File > Save As) and please report the error.")
+
     # -- time ---------------------------------------------------------------------------------
     def set_time(self, t: float) -> None:
         self.current_time = min(max(float(t), self.t0), self.t1)
