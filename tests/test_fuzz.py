@@ -225,21 +225,19 @@ def test_mutated_trajectories(worker, seeds, tmp_path, data):
     check(worker.run(argv), argv)
 
 
-@FUZZ
-@given(data=st.data())
-def test_mutated_motion_capture(worker, seeds, tmp_path, data):
-    mutate = data.draw(st.sampled_from([byte_mutation, token_mutation]))
-    path = _case(tmp_path, ".bvh", data.draw(mutate(seeds["bvh"])))
-    argv = ["import", str(seeds["obsmat_path"]), "-o", str(tmp_path / "out.crowd"),
-            "--format", "obsmat", "--clip", str(path)]
-    check(worker.run(argv), argv)
+def _text_case_argv(kind: str, path: Path, seeds: dict, out: Path) -> list[str]:
+    """The command a mutated BVH (as an imported crowd's clip) or script is run with."""
+    if kind == "bvh":
+        return ["import", str(seeds["obsmat_path"]), "-o", str(out), "--format", "obsmat",
+                "--clip", str(path)]
+    return ["edit", str(SAMPLE_SCENES / "hopping.crowd"), str(path), "-o", str(out)]
 
 
+@pytest.mark.parametrize("kind, suffix", [("bvh", ".bvh"), ("script", ".json")])
 @FUZZ
 @given(data=st.data())
-def test_mutated_edit_scripts(worker, seeds, tmp_path, data):
+def test_mutated_motion_capture_and_edit_scripts(worker, seeds, tmp_path, kind, suffix, data):
     mutate = data.draw(st.sampled_from([byte_mutation, token_mutation]))
-    path = _case(tmp_path, ".json", data.draw(mutate(seeds["script"])))
-    argv = ["edit", str(SAMPLE_SCENES / "hopping.crowd"), str(path), "-o",
-            str(tmp_path / "out.crowd")]
+    path = _case(tmp_path, suffix, data.draw(mutate(seeds[kind])))
+    argv = _text_case_argv(kind, path, seeds, tmp_path / "out.crowd")
     check(worker.run(argv), argv)
