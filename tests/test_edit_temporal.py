@@ -91,7 +91,8 @@ def test_a_temporal_cage_follows_its_tracks_when_they_are_sorted():
     assert session.sort_tracks("explicit", order=list(range(1, n)) + [0]) == []
     moved = session.cage(cage_id)
     assert np.array_equal(moved.boundary, before.boundary - [0.0, 1.0])
-    assert np.array_equal(moved.mvc, before.mvc) and np.array_equal(moved.padding, before.padding)
+    assert np.allclose(moved.mvc, before.mvc, atol=1e-12) and np.array_equal(moved.padding, before.padding)
+    assert np.array_equal(moved.rest, before.rest - [0.0, 1.0])
     assert np.array_equal(moved.rows, session.scene.track_rows.astype(float))
     assert session.history.labels()[-1] == "sort tracks"
     # A drag there moves the frames of the tracks now under it.

@@ -1,13 +1,16 @@
 """Scene files: exact round trips, clear refusals, atomic saves."""
 
+import dataclasses
 import json
 import os
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 
+from crowdcage_app.edit.session import EditSession
 from crowdcage_app.scene import fileformat
 from crowdcage_app.scene.fileformat import FORMAT_VERSION, SceneFileError, load_scene, save_scene
 from crowdcage_app.scene.model import SceneError, records_equal
@@ -49,7 +52,7 @@ def test_newer_format_version_is_refused_with_a_clear_message(tmp_path):
         arrays = {n: zf.read(n) for n in zf.namelist() if n != "manifest.json"}
     manifest["version"] = FORMAT_VERSION + 1
     _write_manifest(path, manifest, arrays)
-    with pytest.raises(SceneFileError, match=r"format 2 by a newer CrowdCage.*update CrowdCage"):
+    with pytest.raises(SceneFileError, match=rf"format {FORMAT_VERSION + 1} by a newer CrowdCage.*update CrowdCage"):
         load_scene(path)
 
 
@@ -211,3 +214,69 @@ def test_big_scene_round_trips(tmp_path):
                   times=np.tile(np.arange(384) / 30.0, 600))
     save_scene(scene, tmp_path / "big.crowd")
     assert records_equal(load_scene(tmp_path / "big.crowd"), scene)
+
+
+# -- compact cages (format 2, issue 13) ----------------------------------------------------
+V1_FILE = Path(__file__).with_name("data") / "scene_v1.crowd"
+
+
+def test_a_version_1_file_with_cages_still_loads_and_saves_the_same(tmp_path):
+    """tests/data/scene_v1.crowd: 12 walkers, a dragged spatial and a dragged temporal
+    cage, written by format 1 (coordinates in the file, no rest locations)."""
+    with zipfile.ZipFile(V1_FILE) as zf:
+        assert json.loads(zf.read("manifest.json"))["version"] == 1
+    scene = load_scene(V1_FILE)
+    assert [c.space for c in scene.cages] == ["spatial", "temporal"]
+    assert all(len(c.rest) == 0 and c.mvc.shape == (len(c.point_indices), 40)
+               for c in scene.cages)
+    again = tmp_path / "again.crowd"
+    save_scene(scene, again)
+    assert records_equal(load_scene(again), scene)
+    session = EditSession(load_scene(V1_FILE))     # and it edits
+    session.drag("c1", [{"point": [12.0, 3.0], "to": [12.5, 3.5]}])
+    assert session.release("c1")["landing"]["limit"] is None
+
+
+def test_a_cage_is_saved_by_its_rest_locations_and_loads_bit_for_bit(tmp_path):
+    from crowdcage_app.scene.samples import march
+
+    scene = march()
+    session = EditSession(scene)
+    cage_id = session.lasso([[0, -10], [20, -10], [20, 10], [0, 10]])
+    session.drag(cage_id, [{"point": [10.0, 0.0], "to": [11.0, 2.0]}], [{"point": [3.0, 0.0]}])
+    session.release(cage_id)
+    t_id = session.lasso([[15, 9.5], [19, 9.5], [19, 60.5], [15, 60.5]], space="temporal")
+    path, bare = tmp_path / "caged.crowd", tmp_path / "bare.crowd"
+    save_scene(scene, path)
+    save_scene(dataclasses.replace(scene, cages=[]), bare)
+    with zipfile.ZipFile(path) as zf:
+        manifest = json.loads(zf.read("manifest.json"))
+        sizes = {i.filename: i.file_size for i in zf.infolist()}
+    assert manifest["version"] == FORMAT_VERSION == 2
+    mvc_bytes = sum(v for k, v in sizes.items() if k.endswith(".mvc.npy"))
+    assert mvc_bytes < 1000                       # headers of empty arrays only
+    loaded = load_scene(path)
+    assert records_equal(loaded, scene)           # coordinates computed again, bit for bit
+    for cage in loaded.cages:
+        assert np.array_equal(cage.mvc, session.cage(cage.id).mvc)
+    k = sum(len(c.point_indices) for c in scene.cages)
+    per_point = (path.stat().st_size - bare.stat().st_size) / k
+    # Rest locations 16 bytes, padding 8 and indices 8, and the mesh (format 1: 336 for
+    # 40 vertices).
+    assert per_point <= 34, per_point
+    assert {c.id for c in loaded.cages} == {cage_id, t_id}
+
+
+def test_a_file_missing_both_coordinates_and_rest_locations_is_refused(tmp_path):
+    scene = load_scene(V1_FILE)
+    cage = scene.cages[0]
+    broken = dataclasses.replace(scene, cages=[dataclasses.replace(
+        cage, mvc=np.zeros((0, cage.mvc.shape[1])))])
+    path = tmp_path / "broken.crowd"
+    arrays: dict = {}
+    manifest = {"format": "crowdcage-scene", "version": 2,
+                "scene": fileformat._encode(broken, "", arrays)}
+    with open(path, "wb") as fh:
+        fileformat._write_zip(fh, manifest, arrays)
+    with pytest.raises(SceneFileError, match="has neither coordinates nor the rest locations"):
+        load_scene(path)

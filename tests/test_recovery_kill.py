@@ -48,20 +48,22 @@ def test_a_killed_editor_offers_its_autosave_and_it_restores_the_edit(
                                "--script", str(script)], env=env,
                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     copy = recovery.Recovery(state / "recovery").copy_path(scene_path)
+    expected = EditSession(load_scene(scene_path))
+    run_script(expected, OPS)
     try:
+        # Autosaves also run between the script's ops: wait for one of the whole edit.
         deadline = time.monotonic() + 120
-        while not copy.with_suffix(".json").exists():
+        while not (copy.with_suffix(".json").exists()
+                   and records_equal(load_scene(copy), expected.scene)):
             assert editor.poll() is None, editor.stderr.read().decode()
-            assert time.monotonic() < deadline, "no autosave within 2 minutes"
-            time.sleep(0.1)
+            assert time.monotonic() < deadline, "no autosave of the whole edit within 2 minutes"
+            time.sleep(0.2)
     finally:
         editor.send_signal(signal.SIGKILL)
         editor.wait(timeout=30)
     assert editor.returncode == -signal.SIGKILL
     # The file on disk is untouched; the copy holds the edits.
     assert records_equal(load_scene(scene_path), load_scene(SAMPLE_SCENES / "march.crowd"))
-    expected = EditSession(load_scene(scene_path))
-    run_script(expected, OPS)
 
     answers = QtWidgets.QMessageBox.StandardButton
     messages["answer"]["value"] = answers.Yes

@@ -53,8 +53,11 @@ milliseconds, each the median over ``repeat`` runs in this process:
     The floor with the matrix stored transposed, ``(2, m) @ (m, points)``, in float64
     and in float32 (the layout ``update_ms`` streams): the memory bandwidth bound of a
     full update in either precision.
-``save_ms``, ``load_ms``
-    The scene file (without cages) written and read.
+``save_ms``, ``load_ms``, ``file_mb``
+    The scene file (without cages) written and read, and its size.
+``save_cage_ms``, ``load_cage_ms``, ``file_cage_mb``
+    The same with the dragged cage around everyone (at most :data:`FILE_REPEAT` runs):
+    the file keeps the points' rest locations, and a load computes their coordinates.
 
 Frames and updates are timed in one loop, one of each per round, so that they see
 the same (shared, noisy) machine; the floors in a loop of their own after them.
@@ -94,6 +97,9 @@ STRETCH = 0.6
 #: Drag frames before the measured ones (the editor's solver warms up on them).
 WARMUP_FRAMES = 10
 
+
+#: Most runs of the file figures with a cage (a load at row e computes 92 M coordinates).
+FILE_REPEAT = 3
 
 def median_ms(fn: Callable[[], object], repeat: int) -> float:
     """Median wall time of ``fn()`` in milliseconds over ``repeat`` calls."""
@@ -160,12 +166,13 @@ def stretch_handles(scene: Scene, boundary: np.ndarray) -> tuple[list[dict], lis
     return handles, pins
 
 
-def _files(scene: Scene, row: str, repeat: int) -> dict:
+def _files(scene: Scene, row: str, repeat: int, suffix: str = "") -> dict:
+    """``save_ms``, ``load_ms`` and ``file_mb`` (keys ending in ``suffix``)."""
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / f"table2_{row}.crowd"
-        out = {"save_ms": median_ms(lambda: save_scene(scene, path), repeat),
-               "load_ms": median_ms(lambda: load_scene(path), repeat),
-               "file_mb": path.stat().st_size / 1e6}
+        out = {f"save{suffix}_ms": median_ms(lambda: save_scene(scene, path), repeat),
+               f"load{suffix}_ms": median_ms(lambda: load_scene(path), repeat),
+               f"file{suffix}_mb": path.stat().st_size / 1e6}
     return out
 
 
@@ -355,6 +362,7 @@ def bench_row(row: str, repeat: int) -> dict:
     rest = scene.copy()
     spatial, handles, pins, boundary = _spatial(scene, m, repeat)
     result.update(spatial)
+    result.update(_files(scene, row, min(repeat, FILE_REPEAT), "_cage"))   # the dragged cage
     del scene
     gc.collect()
     result.update(_laplacian(rest, handles, pins, boundary, repeat))

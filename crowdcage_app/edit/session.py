@@ -26,6 +26,7 @@ import numpy as np
 
 from ..geometry import cage_ops
 from ..geometry.cage_build import CageError, build_cage, cage_params, make_cage
+from ..geometry.mvc import mean_value_coordinates
 from ..geometry.tracks import track_locations, track_order
 from ..scene.model import Cage, Scene
 from ..solve.cage_terms import carried_points
@@ -627,8 +628,8 @@ class EditSession:
         """A temporal cage at the tracks' new ``rows (N,)``, and whether it was made anew.
 
         Its tracks at one offset from their old rows (order and spacing kept): the cage
-        moved by that offset, which changes no coordinate.  Otherwise it is made anew
-        around its frames there.
+        moved by that offset (its coordinates taken again there, as a file would give
+        them back).  Otherwise it is made anew around its frames there.
         """
         characters = np.unique(np.searchsorted(self.scene.offsets, cage.point_indices,
                                                side="right") - 1)
@@ -638,10 +639,15 @@ class EditSession:
             return cage, False
         if (shift == shift[0]).all():
             dy = np.array([0.0, float(shift[0])])
-            return dataclasses.replace(
+            moved = dataclasses.replace(
                 cage, boundary=cage.boundary + dy, vertices=cage.vertices + dy,
                 deformed=cage.deformed + dy if len(cage.deformed) else cage.deformed,
-                rows=new_rows), False
+                rows=new_rows)
+            if len(cage.rest):
+                rest, scale = cage.rest + dy, np.asarray(cage.params.get("scale", (1.0, 1.0)))
+                moved = dataclasses.replace(moved, rest=rest, mvc=mean_value_coordinates(
+                    rest / scale, moved.boundary / scale))
+            return moved, False
         return self._rebuilt(cage, cage.point_indices, self.scene.points, self.scene.times,
                              rows=new_rows), True
 

@@ -478,7 +478,7 @@ def make_cage(cage_id: str, space: str, locations: np.ndarray, point_indices: np
     # The same product for both keeps vertices[:m] == boundary bit for bit.
     return Cage(id=cage_id, space=space, boundary=boundary * scale, vertices=vertices * scale,
                 triangles=triangles, point_indices=index, mvc=mvc, padding=padding, rows=rows,
-                params=params)
+                params=params, rest=locations[index])
 
 
 def build_cage(cage_id: str, space: str, lasso: np.ndarray, points: np.ndarray, *,

@@ -31,7 +31,9 @@ from .model import Cage, Clip, Obstacles, Scene, SceneError, SpatialInteractions
 from .validate import validate
 
 FORMAT_NAME = "crowdcage-scene"
-FORMAT_VERSION = 1
+#: 2: a cage keeps where its points were when it was made (``Cage.rest``) instead of
+#: their mean value coordinates, which are computed again on load (1 is still read).
+FORMAT_VERSION = 2
 MANIFEST = "manifest.json"
 #: A member may expand at most this many times its stored size (CrowdCage stores
 #: arrays uncompressed: 1x), so a forged zip cannot make a load decompress gigabytes.
@@ -106,9 +108,40 @@ def save_scene(scene: Scene, path: str | os.PathLike) -> None:
     """
     validate(scene)
     arrays: dict[str, np.ndarray] = {}
+    stored = dataclasses.replace(scene, cages=[_for_file(c) for c in scene.cages])
     manifest = {"format": FORMAT_NAME, "version": FORMAT_VERSION,
-                "written_by": f"crowdcage {__version__}", "scene": _encode(scene, "", arrays)}
+                "written_by": f"crowdcage {__version__}", "scene": _encode(stored, "", arrays)}
     atomic_write(path, lambda fh: _write_zip(fh, manifest, arrays), SceneFileError)
+
+
+def _derivable(cage: Cage) -> bool:
+    """Whether ``mean_value_coordinates(cage.rest, cage.boundary)`` gives ``cage.mvc``
+    bit for bit: the cage knows its points' rest locations, and its scale is 1 (the
+    coordinates were computed on the locations divided by it)."""
+    scale = cage.params.get("scale", [1.0, 1.0]) if isinstance(cage.params, dict) else None
+    return (len(cage.point_indices) > 0 and len(cage.rest) == len(cage.point_indices)
+            and list(map(float, scale)) == [1.0, 1.0])
+
+
+def _for_file(cage: Cage) -> Cage:
+    """The cage as the file keeps it: without ``mvc`` where it can be derived."""
+    if not _derivable(cage):
+        return cage
+    return dataclasses.replace(cage, mvc=np.zeros((0, cage.mvc.shape[1])))
+
+
+def _from_file(cage: Any, source: Path) -> Any:
+    """A cage read from a file, its ``mvc`` derived again when the file left it out."""
+    if not isinstance(cage, Cage) or len(cage.mvc) or not len(cage.point_indices):
+        return cage
+    if not _derivable(cage) or cage.mvc.ndim != 2:
+        raise SceneFileError(f"{source}: cage {cage.id!r} has neither coordinates nor the "
+                             f"rest locations of its {len(cage.point_indices)} points")
+    # Derived data: the geometry layer computes it (imported here, not at the top, as
+    # the model layer does not depend on it otherwise).
+    from ..geometry.mvc import mean_value_coordinates
+
+    return dataclasses.replace(cage, mvc=mean_value_coordinates(cage.rest, cage.boundary))
 
 
 def _write_zip(fh, manifest: dict, arrays: dict[str, np.ndarray]) -> None:
@@ -170,6 +203,7 @@ def load_scene(path: str | os.PathLike) -> Scene:
     if not isinstance(scene, Scene):
         raise SceneFileError(f"{source}: the manifest does not hold a scene")
     try:
+        scene.cages = [_from_file(c, source) for c in scene.cages]
         return validate(scene)
     except SceneError as exc:
         raise SceneFileError(f"{source}: {exc}") from None

@@ -172,6 +172,11 @@ class Cage:
         snapback ranges refer to.
     params : dict
         JSON: the parameters the cage was built with (margin, max_vertices, ...).
+    rest : (k, 2) float64
+        Where the enclosed points were when the cage was made (in the cage's space,
+        unscaled): the input of ``mvc``.  A scene file keeps these instead of the
+        coordinates, which follow from them and the boundary (16 bytes a point
+        instead of 8 m); empty for cages read from format-1 files, which keep ``mvc``.
     """
 
     id: str
@@ -185,12 +190,13 @@ class Cage:
     rows: np.ndarray = field(default_factory=lambda: _empty("float64"))
     deformed: np.ndarray = field(default_factory=lambda: _empty("float64", 2))
     params: dict[str, Any] = field(default_factory=dict)
+    rest: np.ndarray = field(default_factory=lambda: _empty("float64", 2))
 
     ARRAYS: ClassVar[dict[str, tuple[str, tuple[int, ...]]]] = {
         "boundary": ("float64", (2,)), "vertices": ("float64", (2,)),
         "triangles": ("int64", (3,)), "point_indices": ("int64", ()),
         "mvc": ("float64", (-1,)), "padding": ("float64", ()), "rows": ("float64", ()),
-        "deformed": ("float64", (2,)),
+        "deformed": ("float64", (2,)), "rest": ("float64", (2,)),
     }
     SPACES: ClassVar[tuple[str, ...]] = ("spatial", "temporal")
     #: What a spatial cage's drags do with interactions at its boundary (``params``);

@@ -178,6 +178,8 @@ def check_cage(cage: Cage, n_points: int, n_characters: int) -> None:
     if cage.space == "spatial" and mode not in Cage.BOUNDARY_INTERACTIONS:
         raise SceneError(f"{owner}.params.boundary_interactions: {mode!r} is not one of "
                          f"{', '.join(Cage.BOUNDARY_INTERACTIONS)}")
+    if len(cage.rest) not in (0, k):
+        raise SceneError(f"{owner}.rest: has {len(cage.rest)} rows for {k} enclosed points")
     if len(cage.deformed) not in (0, len(cage.vertices)):
         raise SceneError(f"{owner}.deformed: has {len(cage.deformed)} rows for "
                          f"{len(cage.vertices)} mesh vertices")
