@@ -433,21 +433,27 @@ def test_a_handle_dragged_over_a_pin_does_not_fold_the_cage(scenes):
         assert result["limit"] == "fold" and 0.2 < result["fraction"] < 0.9
 
 
-def test_an_undo_step_does_not_keep_its_gesture(scenes):
-    """The history holds the values a drag changed, not its solver and update matrix."""
+@pytest.mark.parametrize("pins", [[], [(-5.0, -4.0), (1.0, -4.0)]])
+def test_an_undo_step_does_not_keep_its_gesture(scenes, pins):
+    """The history holds the values a drag changed, not its solver and update matrix,
+    and a released gesture is freed at once, without the cyclic collector (which let
+    1.9 GB of gestures pile up over 150 drags on Table 2 row d)."""
     import gc
     import weakref
 
     session = EditSession(scenes("zara02"))
     cage_id = session.lasso(CASES["zara02"][2], boundary_interactions="relax")
-    gesture, shown = drag_frames(session, cage_id, (-2.0, -4.0), (-1.0, -3.0), [])
-    alive = weakref.ref(gesture)
-    session.apply_drag(gesture, shown[-1])
-    session.release(cage_id)
-    moved = session.scene.points.copy()
-    del gesture, shown
-    gc.collect()
-    assert alive() is None
+    gc.disable()
+    try:
+        gesture, shown = drag_frames(session, cage_id, (-2.0, -4.0), (-1.0, -3.0), pins)
+        alive = weakref.ref(gesture)
+        session.apply_drag(gesture, shown[-1])
+        session.release(cage_id)
+        moved = session.scene.points.copy()
+        del gesture, shown
+        assert alive() is None
+    finally:
+        gc.enable()
     session.undo()
     session.redo()
     np.testing.assert_array_equal(session.scene.points, moved)

@@ -33,6 +33,7 @@ frames inside (the interactions still cut are kept).
 from __future__ import annotations
 
 import itertools
+import weakref
 
 import numpy as np
 
@@ -154,8 +155,13 @@ class SpatialGesture:
                                      wc=weights["c"], wm=weights["m"], wb=weights["b"])
         except (SolveError, ValueError) as exc:
             raise EditError(f"cage {cage.id!r}: cannot set up the solve ({exc})") from None
+        # A weak reference: a bound method would tie the gesture to itself, and only the
+        # cyclic collector would free it (1.9 GB of gestures alive after 150 drags on
+        # Table 2 row d).
+        mesh = weakref.WeakMethod(self.mesh)
         self.bounds = FrameBounds(cage, scene.offsets, self.enclosed, self.values_now,
-                                  self.now, self.mesh, self.handles.take(slice(0, self.n_dragged)),
+                                  self.now, lambda unknowns: mesh()(unknowns),
+                                  self.handles.take(slice(0, self.n_dragged)),
                                   ratio, max_amplification, self.controls)
         self.solution = self.now.copy()
         self.limit: str | None = None
