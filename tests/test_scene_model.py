@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from crowdcage_app.scene import paths
-from crowdcage_app.scene.model import Obstacles, SceneError, SpatialInteractions
+from crowdcage_app.scene.model import Obstacles, SceneError, SpatialInteractions, records_equal
 from crowdcage_app.scene.validate import validate
 
 from strategies import simple_scene
@@ -81,3 +81,21 @@ def test_notify_bumps_revision_and_emits():
     scene.changed.connect(seen.append)
     scene.notify("points")
     assert scene.revision == 1 and seen == ["points"]
+
+
+def test_a_snapshot_copies_the_arrays_and_shares_the_cages():
+    """What autosave writes from while editing goes on (cages are never changed once
+    built, so sharing them saves copying their coordinates on the UI thread)."""
+    from crowdcage_app.edit.session import EditSession
+    from crowdcage_app.scene.samples import march
+
+    session = EditSession(march())
+    session.lasso([[0, -10], [20, -10], [20, 10], [0, 10]])
+    scene = session.scene
+    snap = scene.snapshot()
+    assert records_equal(snap, scene)
+    assert snap.cages[0] is scene.cages[0]
+    assert not np.shares_memory(snap.points, scene.points)
+    assert not np.shares_memory(snap.times, scene.times)
+    scene.points[0] += 1.0
+    assert not records_equal(snap, scene)

@@ -342,6 +342,14 @@ class Scene:
         """A deep copy with every array copied (events and revision are not copied)."""
         return copy_record(self)
 
+    def snapshot(self) -> "Scene":
+        """A copy to write out while editing goes on: every array copied but the cages',
+        which are shared, as cages are values never changed once built (on Table 2
+        row e a cage's coordinates are 740 MB, the rest of the scene 60 MB)."""
+        copied = copy_record(dataclasses.replace(self, cages=[]))
+        copied.cages = list(self.cages)
+        return copied
+
 
 def copy_record(record: Any) -> Any:
     """Deep copy of a model dataclass: arrays copied, lists and dicts copied recursively."""

@@ -73,7 +73,7 @@ class Recovery:
         """Write a copy of ``scene`` in the background (skipped while one is being written)."""
         if self._thread is not None and self._thread.is_alive():
             return
-        snapshot = scene.copy()
+        snapshot = scene.snapshot()
         target = self.copy_path(source)
         note = {"source": str(source) if source else None, "saved_at": time.time()}
         self._thread = threading.Thread(target=self._write, args=(snapshot, target, note),
