@@ -261,9 +261,9 @@ def test_a_cage_is_saved_by_its_rest_locations_and_loads_bit_for_bit(tmp_path):
         assert np.array_equal(cage.mvc, session.cage(cage.id).mvc)
     k = sum(len(c.point_indices) for c in scene.cages)
     per_point = (path.stat().st_size - bare.stat().st_size) / k
-    # Rest locations 16 bytes, padding 8 and indices 8, and the mesh (format 1: 336 for
-    # 40 vertices).
-    assert per_point <= 34, per_point
+    # Rest locations 16 bytes and padding 8; the indices are runs of frames, the mesh
+    # small (format 1: 336 bytes for 40 coordinates, padding and index).
+    assert per_point <= 26, per_point
     assert {c.id for c in loaded.cages} == {cage_id, t_id}
 
 
@@ -280,3 +280,23 @@ def test_a_file_missing_both_coordinates_and_rest_locations_is_refused(tmp_path)
         fileformat._write_zip(fh, manifest, arrays)
     with pytest.raises(SceneFileError, match="has neither coordinates nor the rest locations"):
         load_scene(path)
+
+
+def test_a_cage_that_no_path_leaves_costs_16_bytes_a_point(tmp_path):
+    """Around everyone no path leaves the cage: every padding weight is 1, and the file
+    keeps the rest locations alone (the issue's target, 16 bytes an enclosed point)."""
+    from crowdcage_app.scene.samples import march
+
+    scene = march()
+    session = EditSession(scene)
+    cage_id = session.lasso([[-60, -10], [90, -10], [90, 10], [-60, 10]])
+    assert len(session.cage(cage_id).point_indices) == scene.n_points
+    assert (session.cage(cage_id).padding == 1.0).all()
+    session.drag(cage_id, [{"point": [30.0, 0.0], "to": [31.0, 1.0]}])
+    session.release(cage_id)
+    path, bare = tmp_path / "caged.crowd", tmp_path / "bare.crowd"
+    save_scene(scene, path)
+    save_scene(dataclasses.replace(scene, cages=[]), bare)
+    assert records_equal(load_scene(path), scene)
+    per_point = (path.stat().st_size - bare.stat().st_size) / scene.n_points
+    assert per_point <= 16.1, per_point

@@ -124,15 +124,40 @@ def _derivable(cage: Cage) -> bool:
 
 
 def _for_file(cage: Cage) -> Cage:
-    """The cage as the file keeps it: without ``mvc`` where it can be derived."""
-    if not _derivable(cage):
-        return cage
-    return dataclasses.replace(cage, mvc=np.zeros((0, cage.mvc.shape[1])))
+    """The cage as the file keeps it: without ``mvc`` where it can be derived (and then
+    without ``padding`` when it is 1 everywhere), and its ``point_indices`` as runs
+    ``(r, 2)`` of (first, count) where that is shorter (the enclosed points are runs of
+    consecutive frames)."""
+    if _derivable(cage):
+        cage = dataclasses.replace(cage, mvc=np.zeros((0, cage.mvc.shape[1])))
+        if (cage.padding == 1.0).all():      # no path leaves the cage: nothing to blend
+            cage = dataclasses.replace(cage, padding=np.zeros(0))
+    index = cage.point_indices
+    if len(index):
+        breaks = np.flatnonzero(np.diff(index) != 1) + 1
+        first = index[np.r_[0, breaks]]
+        counts = np.diff(np.r_[0, breaks, len(index)])
+        if 2 * len(first) < len(index):
+            cage = dataclasses.replace(cage, point_indices=np.stack([first, counts], axis=1))
+    return cage
 
 
 def _from_file(cage: Any, source: Path) -> Any:
-    """A cage read from a file, its ``mvc`` derived again when the file left it out."""
-    if not isinstance(cage, Cage) or len(cage.mvc) or not len(cage.point_indices):
+    """A cage read from a file: its point runs expanded, its ``mvc`` derived again when
+    the file left it out."""
+    if not isinstance(cage, Cage):
+        return cage
+    runs = cage.point_indices
+    if isinstance(runs, np.ndarray) and runs.ndim == 2 and runs.shape[1] == 2:
+        counts = runs[:, 1]
+        # Checked before anything is allocated: one index for each rest location.
+        k = max(len(cage.rest), len(cage.padding), len(cage.mvc))
+        if runs.dtype != np.int64 or (counts < 1).any() or int(counts.sum()) != k:
+            raise SceneFileError(f"{source}: cage {cage.id!r}: point runs do not match its "
+                                 f"{k} enclosed points")
+        starts = np.repeat(runs[:, 0] - (np.cumsum(counts) - counts), counts)
+        cage = dataclasses.replace(cage, point_indices=starts + np.arange(len(starts)))
+    if len(cage.mvc) or not len(cage.point_indices):
         return cage
     if not _derivable(cage) or cage.mvc.ndim != 2:
         raise SceneFileError(f"{source}: cage {cage.id!r} has neither coordinates nor the "
@@ -141,7 +166,9 @@ def _from_file(cage: Any, source: Path) -> Any:
     # the model layer does not depend on it otherwise).
     from ..geometry.mvc import mean_value_coordinates
 
-    return dataclasses.replace(cage, mvc=mean_value_coordinates(cage.rest, cage.boundary))
+    padding = cage.padding if len(cage.padding) else np.ones(len(cage.point_indices))
+    return dataclasses.replace(cage, mvc=mean_value_coordinates(cage.rest, cage.boundary),
+                               padding=padding)
 
 
 def _write_zip(fh, manifest: dict, arrays: dict[str, np.ndarray]) -> None:
