@@ -261,9 +261,10 @@ def test_a_cage_is_saved_by_its_rest_locations_and_loads_bit_for_bit(tmp_path):
         assert np.array_equal(cage.mvc, session.cage(cage.id).mvc)
     k = sum(len(c.point_indices) for c in scene.cages)
     per_point = (path.stat().st_size - bare.stat().st_size) / k
-    # Rest locations 16 bytes and padding 8; the indices are runs of frames, the mesh
-    # small (format 1: 336 bytes for 40 coordinates, padding and index).
-    assert per_point <= 26, per_point
+    # Rest locations: 16 bytes; the indices are runs of frames, with a padding depth
+    # each, and the mesh is small (format 1: 336 bytes for 40 coordinates, the padding
+    # and the index).
+    assert per_point <= 18, per_point
     assert {c.id for c in loaded.cages} == {cage_id, t_id}
 
 
@@ -282,9 +283,9 @@ def test_a_file_missing_both_coordinates_and_rest_locations_is_refused(tmp_path)
         load_scene(path)
 
 
-def test_a_cage_that_no_path_leaves_costs_16_bytes_a_point(tmp_path):
-    """Around everyone no path leaves the cage: every padding weight is 1, and the file
-    keeps the rest locations alone (the issue's target, 16 bytes an enclosed point)."""
+def test_a_cage_around_everyone_costs_16_bytes_a_point(tmp_path):
+    """The file keeps the rest locations (16 bytes an enclosed point, the issue's
+    target), a padding depth for each path's run of frames, and the mesh."""
     from crowdcage_app.scene.samples import march
 
     scene = march()
@@ -299,4 +300,5 @@ def test_a_cage_that_no_path_leaves_costs_16_bytes_a_point(tmp_path):
     save_scene(dataclasses.replace(scene, cages=[]), bare)
     assert records_equal(load_scene(path), scene)
     per_point = (path.stat().st_size - bare.stat().st_size) / scene.n_points
-    assert per_point <= 16.1, per_point
+    # Plus 8 bytes a run's padding depth, and the mesh, headers and manifest (20 kB).
+    assert per_point <= 16 + (8 * scene.n_characters + 20_000) / scene.n_points, per_point

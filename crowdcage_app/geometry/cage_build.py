@@ -49,7 +49,7 @@ import triangle
 from ..scene.limits import MARGIN, MAX_VERTICES, TIME_LIMIT
 from ..scene.model import Cage, SceneError
 from .mvc import mean_value_coordinates
-from .padding import padding_weights
+from .padding import run_depths, run_padding
 
 DEFAULT_MARGIN = 1.0
 DEFAULT_MAX_VERTICES = 40
@@ -472,13 +472,14 @@ def make_cage(cage_id: str, space: str, locations: np.ndarray, point_indices: np
     vertices, triangles = triangulate(boundary)
     mvc = mean_value_coordinates(inner, boundary)
     if offsets is None:
-        padding = np.ones(len(index))
+        padding, depths = np.ones(len(index)), np.zeros(0)
     else:
-        padding = padding_weights(locations, offsets, index, params["padding_depth"])
+        depths = run_depths(locations, offsets, index, params["padding_depth"])
+        padding = run_padding(locations[index], offsets, index, depths)
     # The same product for both keeps vertices[:m] == boundary bit for bit.
     return Cage(id=cage_id, space=space, boundary=boundary * scale, vertices=vertices * scale,
                 triangles=triangles, point_indices=index, mvc=mvc, padding=padding, rows=rows,
-                params=params, rest=locations[index])
+                params=params, rest=locations[index], padding_depths=depths)
 
 
 def build_cage(cage_id: str, space: str, lasso: np.ndarray, points: np.ndarray, *,

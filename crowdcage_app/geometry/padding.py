@@ -63,24 +63,76 @@ def padding_weights(points: np.ndarray, offsets: np.ndarray, point_indices: np.n
         raise ValueError(f"depth: must be a distance >= 0, got {depth!r}")
     if len(index) == 0:
         return np.zeros(0)
-    step = np.hypot(*np.diff(points, axis=0).T)
-    ends = offsets[1:-1]
-    step[ends[(ends > 0) & (ends < n_points)] - 1] = 0.0   # no length between characters
-    arc = np.concatenate([[0.0], np.cumsum(step)])   # differences within a path: arc length
+    return run_padding(points[index], offsets, index, run_depths(points, offsets, index, depth))
+
+
+def _runs(offsets: np.ndarray, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each enclosed point's character ``(k,)`` and whether it starts a run ``(k,)`` (a
+    run: consecutive frames of one character)."""
     char = np.searchsorted(offsets, index, side="right") - 1
     new_run = np.ones(len(index), dtype=bool)
     new_run[1:] = (np.diff(index) != 1) | (np.diff(char) != 0)
-    run = np.cumsum(new_run) - 1
-    first, last = index[new_run], index[np.r_[new_run[1:], True]]
+    return char, new_run
+
+
+def run_depths(points: np.ndarray, offsets: np.ndarray, point_indices: np.ndarray,
+               depth: float | None = None) -> np.ndarray:
+    """The padding depth ``(r,)`` of each run of enclosed frames: ``depth``, or by
+    default half the arc length of the run's whole path (arguments as
+    :func:`padding_weights`)."""
+    index = np.asarray(point_indices, dtype=np.int64)
+    char, new_run = _runs(offsets, index)
     owner = char[new_run]
-    leaves_before = first > offsets[owner]
-    leaves_after = last < offsets[owner + 1] - 1
+    if depth is not None:
+        return np.full(len(owner), float(depth))
+    step = np.hypot(*np.diff(points, axis=0).T)
+    ends = offsets[1:-1]
+    step[ends[(ends > 0) & (ends < len(points))] - 1] = 0.0   # no length between characters
+    arc = np.concatenate([[0.0], np.cumsum(step)])
+    return 0.5 * (arc[offsets[owner + 1] - 1] - arc[offsets[owner]])
+
+
+def run_padding(rest: np.ndarray, offsets: np.ndarray, point_indices: np.ndarray,
+                depths: np.ndarray) -> np.ndarray:
+    """:func:`padding_weights` from the enclosed points alone.
+
+    Parameters
+    ----------
+    rest : (k, 2) float64
+        The enclosed points' locations.
+    offsets : (N + 1,) int64
+    point_indices : (k,) int64
+        Ascending.
+    depths : (r,) float64
+        :func:`run_depths`.
+
+    Returns
+    -------
+    (k,) float64
+
+    The arc lengths are sums over the enclosed points only, so a cage that keeps its
+    points' rest locations and run depths gets the same weights back, bit for bit.
+    """
+    index = np.asarray(point_indices, dtype=np.int64)
+    rest = np.asarray(rest, dtype=np.float64)
+    char, new_run = _runs(offsets, index)
+    depths = np.asarray(depths, dtype=np.float64)
+    if len(depths) != int(new_run.sum()):
+        raise ValueError(f"depths: expected one per run of enclosed frames "
+                         f"({int(new_run.sum())}), got {len(depths)}")
+    run = np.cumsum(new_run) - 1
+    step = np.hypot(*np.diff(rest, axis=0).T)
+    step[new_run[1:]] = 0.0                          # no length between runs
+    arc = np.concatenate([[0.0], np.cumsum(step)])
+    first = np.flatnonzero(new_run)
+    last = np.r_[first[1:] - 1, len(index) - 1]
+    owner = char[first]
+    leaves_before = index[first] > offsets[owner]
+    leaves_after = index[last] < offsets[owner + 1] - 1
     to_crossing = np.minimum(
-        np.where(leaves_before[run], arc[index] - arc[first[run]], np.inf),
-        np.where(leaves_after[run], arc[last[run]] - arc[index], np.inf))
-    if depth is None:
-        depth = 0.5 * (arc[offsets[1:] - 1] - arc[offsets[:-1]])[char]
-    depth = np.broadcast_to(np.asarray(depth, dtype=np.float64), index.shape)
+        np.where(leaves_before[run], arc - arc[first[run]], np.inf),
+        np.where(leaves_after[run], arc[last[run]] - arc, np.inf))
+    depth = depths[run]
     inside = to_crossing >= depth   # also every point when the depth is 0
     ratio = np.divide(to_crossing, depth, out=np.ones(len(index)), where=~inside)
     return np.where(inside, 1.0, smoothstep(ratio))

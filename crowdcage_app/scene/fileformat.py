@@ -130,7 +130,9 @@ def _for_file(cage: Cage) -> Cage:
     consecutive frames)."""
     if _derivable(cage):
         cage = dataclasses.replace(cage, mvc=np.zeros((0, cage.mvc.shape[1])))
-        if (cage.padding == 1.0).all():      # no path leaves the cage: nothing to blend
+        # The padding follows from the rest locations and the run depths; without
+        # depths (no offsets when it was made) it is 1 everywhere.
+        if len(cage.padding_depths) or (cage.padding == 1.0).all():
             cage = dataclasses.replace(cage, padding=np.zeros(0))
     index = cage.point_indices
     if len(index):
@@ -142,7 +144,7 @@ def _for_file(cage: Cage) -> Cage:
     return cage
 
 
-def _from_file(cage: Any, source: Path) -> Any:
+def _from_file(cage: Any, source: Path, offsets: Any) -> Any:
     """A cage read from a file: its point runs expanded, its ``mvc`` derived again when
     the file left it out."""
     if not isinstance(cage, Cage):
@@ -166,7 +168,13 @@ def _from_file(cage: Any, source: Path) -> Any:
     # the model layer does not depend on it otherwise).
     from ..geometry.mvc import mean_value_coordinates
 
-    padding = cage.padding if len(cage.padding) else np.ones(len(cage.point_indices))
+    from ..geometry.padding import run_padding
+
+    padding = cage.padding
+    if not len(padding):
+        padding = (run_padding(cage.rest, np.asarray(offsets, dtype=np.int64),
+                               cage.point_indices, cage.padding_depths)
+                   if len(cage.padding_depths) else np.ones(len(cage.point_indices)))
     return dataclasses.replace(cage, mvc=mean_value_coordinates(cage.rest, cage.boundary),
                                padding=padding)
 
@@ -230,7 +238,7 @@ def load_scene(path: str | os.PathLike) -> Scene:
     if not isinstance(scene, Scene):
         raise SceneFileError(f"{source}: the manifest does not hold a scene")
     try:
-        scene.cages = [_from_file(c, source) for c in scene.cages]
+        scene.cages = [_from_file(c, source, scene.offsets) for c in scene.cages]
         return validate(scene)
     except SceneError as exc:
         raise SceneFileError(f"{source}: {exc}") from None

@@ -177,6 +177,10 @@ class Cage:
         unscaled): the input of ``mvc``.  A scene file keeps these instead of the
         coordinates, which follow from them and the boundary (16 bytes a point
         instead of 8 m); empty for cages read from format-1 files, which keep ``mvc``.
+    padding_depths : (r,) float64
+        The padding depth of each run of enclosed frames (consecutive frames of one
+        character), so that a file can leave ``padding`` out too; empty for cages of
+        format-1 files.
     """
 
     id: str
@@ -191,12 +195,14 @@ class Cage:
     deformed: np.ndarray = field(default_factory=lambda: _empty("float64", 2))
     params: dict[str, Any] = field(default_factory=dict)
     rest: np.ndarray = field(default_factory=lambda: _empty("float64", 2))
+    padding_depths: np.ndarray = field(default_factory=lambda: _empty("float64"))
 
     ARRAYS: ClassVar[dict[str, tuple[str, tuple[int, ...]]]] = {
         "boundary": ("float64", (2,)), "vertices": ("float64", (2,)),
         "triangles": ("int64", (3,)), "point_indices": ("int64", ()),
         "mvc": ("float64", (-1,)), "padding": ("float64", ()), "rows": ("float64", ()),
         "deformed": ("float64", (2,)), "rest": ("float64", (2,)),
+        "padding_depths": ("float64", ()),
     }
     SPACES: ClassVar[tuple[str, ...]] = ("spatial", "temporal")
     #: What a spatial cage's drags do with interactions at its boundary (``params``);
