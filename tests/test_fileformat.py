@@ -302,3 +302,23 @@ def test_a_cage_around_everyone_costs_16_bytes_a_point(tmp_path):
     per_point = (path.stat().st_size - bare.stat().st_size) / scene.n_points
     # Plus 8 bytes a run's padding depth, and the mesh, headers and manifest (20 kB).
     assert per_point <= 16 + (8 * scene.n_characters + 20_000) / scene.n_points, per_point
+
+
+def test_a_save_removes_what_killed_saves_left_and_nothing_younger(tmp_path):
+    import time
+
+    from crowdcage_app.scene.atomic import STALE_SECONDS
+
+    target = tmp_path / "scene.crowd"
+    stale, fresh = tmp_path / ".scene.crowd.abc123.tmp", tmp_path / ".scene.crowd.def456.tmp"
+    other = tmp_path / ".other.crowd.abc123.tmp"
+    for p in (stale, fresh, other):
+        p.write_bytes(b"half a zip")
+    old = time.time() - STALE_SECONDS - 60
+    os.utime(stale, (old, old))
+    os.utime(other, (old, old))
+    save_scene(simple_scene(), target)
+    assert not stale.exists()            # a killed save's leftover
+    assert fresh.exists()                # maybe another process's save in progress
+    assert other.exists()                # another file's
+    assert load_scene(target).n_characters == 3

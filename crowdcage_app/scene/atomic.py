@@ -2,17 +2,24 @@
 
 The data go to a temporary file in the target's folder, are flushed and fsynced, and
 the temporary file is renamed over the target.  On any failure the temporary file is
-removed and a file already at the target is left as it was.
+removed and a file already at the target is left as it was.  A save killed mid-write
+cannot remove its temporary file; the next save of the same target removes those
+older than :data:`STALE_SECONDS` (a younger one may be another process's save).
 """
 
 from __future__ import annotations
 
+import glob
 import os
 import tempfile
+import time
 from pathlib import Path
 from typing import BinaryIO, Callable
 
 from .model import SceneError
+
+#: A temporary file of a save this old was left by a save that was killed.
+STALE_SECONDS = 600.0
 
 
 def atomic_write(path: str | os.PathLike, write: Callable[[BinaryIO], None],
@@ -51,6 +58,18 @@ def atomic_write(path: str | os.PathLike, write: Callable[[BinaryIO], None],
             raise error(f"cannot write {target}: {exc.strerror or exc}") from None
         raise
     _fsync_folder(folder)
+    _remove_stale(folder, target)
+
+
+def _remove_stale(folder: Path, target: Path) -> None:
+    """Remove the temporary files that killed saves of ``target`` left (best effort)."""
+    now = time.time()
+    for leftover in folder.glob(f".{glob.escape(target.name)}.*.tmp"):
+        try:
+            if now - leftover.stat().st_mtime > STALE_SECONDS:
+                leftover.unlink()
+        except OSError:
+            pass
 
 
 def _mode_for(target: Path) -> int:
