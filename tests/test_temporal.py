@@ -19,9 +19,10 @@ from crowdcage_app.geometry.mvc import mean_value_coordinates
 from crowdcage_app.scene.importers import import_trajectories
 from crowdcage_app.solve import temporal
 from crowdcage_app.solve.snapback import SnapbackError
-from crowdcage_app.solve.temporal import (TemporalProblem, TrackPoints, interval_ratios,
-                                          new_times, sync_rows, time_rows, track_points,
-                                          vertex_rows)
+from crowdcage_app.solve.temporal import TemporalProblem
+from crowdcage_app.solve.temporal_rows import (TrackPoints, interval_ratios, new_times,
+                                               sync_rows, time_rows, track_points,
+                                               vertex_rows)
 
 H_RANGE = (0.3, 3.0)
 

@@ -8,7 +8,7 @@ from scipy.spatial import cKDTree
 from ..scene.model import Cage, Scene, SpatialInteractions
 from ..solve.snapback import edge_ratios as snapback_edge_ratios
 from ..solve.snapback import polygon_edges
-from ..solve.temporal import interval_ratios
+from ..solve.temporal_rows import interval_ratios
 from ..scene.paths import from_local, tangents_at
 from ..scene.sampling import positions_at
 from ..scene.validate import first_time_reversal

@@ -36,7 +36,8 @@ from ..geometry.mvc import mean_value_coordinates
 from ..scene.model import Cage, Scene
 from ..solve.local_controls import LocalControls
 from ..solve.snapback import SnapbackError
-from ..solve.temporal import TemporalProblem, sync_rows, time_rows, track_points
+from ..solve.temporal import TemporalProblem
+from ..solve.temporal_rows import sync_rows, time_rows, track_points
 from .handles import EditError, Handle, check_apart, check_inside, check_model, handle_row
 from .spatial_edit import BOUNDARY_STAY, GESTURE_NUMBERS, HARD_SCALE, LANDED
 

@@ -1,6 +1,7 @@
 """Geometry layer: mean value coordinates, lasso -> cage, padding blend (no Qt)."""
 
-from .cage_build import CageError, build_cage, cage_boundary, select_points, triangulate
+from .cage_build import build_cage, select_points
+from .cage_outline import CageError, cage_boundary, triangulate
 from .mvc import mean_value_coordinates
 from .padding import padding_weights, smoothstep
 

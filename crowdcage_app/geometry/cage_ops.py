@@ -56,8 +56,9 @@ import shapely
 import shapely.ops
 
 from ..scene.model import Cage, Scene
-from .cage_build import (CageError, _offsets, _xy, cage_params, cage_region, free_points,
-                         make_cage, point_hull, select_points)
+from .cage_build import (_offsets, cage_params, cage_region, free_points, make_cage,
+                         select_points)
+from .cage_outline import CageError, _xy, point_hull
 from .tracks import space_locations
 
 # Along a cut the halves keep their points this fraction of the margin inside: a full
