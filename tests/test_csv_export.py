@@ -29,6 +29,7 @@ def same_paths(a: Scene, b: Scene) -> bool:
 def test_format_is_one_row_per_point_with_shortest_round_trip_floats():
     scene = simple_scene(n=2, frames=2)
     scene.ids = np.array([7, -3], dtype=np.int64)
+    scene.names = ["7", "-3"]                    # named by their ids: the column keeps ids
     scene.points[3] = [0.1, -0.0]
     scene.times[1] = 1 / 3
     assert format_csv(scene) == ("character,frame,time,x,y\n"
@@ -134,3 +135,61 @@ def test_an_invalid_scene_writes_nothing(tmp_path):
     with pytest.raises(SceneError, match="does not increase"):
         export_csv(scene, tmp_path / "bad.csv")
     assert os.listdir(tmp_path) == []
+
+
+# -- labelled csv (issue 15) -----------------------------------------------------------
+def labelled(text: str, label) -> str:
+    """``text`` with every id of the character column replaced by ``label(id)``."""
+    header, *rows = text.splitlines(keepends=True)
+    return header + "".join(label(row.split(",", 1)[0]) + "," + row.split(",", 1)[1]
+                            for row in rows)
+
+
+def test_a_labelled_csv_of_real_data_imports_and_exports_to_the_same_text(trajectories, tmp_path):
+    scene = import_trajectories(trajectories / "ucy_zara01" / "obsmat.txt").scene
+    by_id = format_csv(scene)
+    text = labelled(by_id, lambda i: f"ped_{i}")
+    path = tmp_path / "labelled.csv"
+    path.write_text(text)
+    result = import_trajectories(path)
+    back = result.scene
+    assert back.names == [f"ped_{i}" for i in scene.ids.tolist()]
+    assert back.ids.tolist() == list(range(scene.n_characters))    # assigned, first come
+    for a, b in ((back.offsets, scene.offsets), (back.points, scene.points),
+                 (back.times, scene.times)):
+        assert a.tobytes() == b.tobytes()
+    assert any("labels" in w for w in result.warnings)
+    assert format_csv(back) == text                              # the same labels back
+
+
+def test_a_character_column_mixing_numbers_and_labels_is_all_labels(tmp_path):
+    path = tmp_path / "mixed.csv"
+    path.write_text("character,frame,time,x,y\n12,0,0.0,0.0,0.0\n12,1,1.0,1.0,0.0\n"
+                    "ped 3,0,0.0,0.0,1.0\n ped 3 ,1,1.0,1.0,1.0\n")
+    scene = import_trajectories(path).scene
+    assert scene.names == ["12", "ped 3"] and scene.ids.tolist() == [0, 1]
+    assert np.diff(scene.offsets).tolist() == [2, 2]
+    assert format_csv(scene).splitlines()[1:] == [
+        "12,0,0.0,0.0,0.0", "12,1,1.0,1.0,0.0", "ped 3,0,0.0,0.0,1.0", "ped 3,1,1.0,1.0,1.0"]
+
+
+@pytest.mark.parametrize("rows, message", [
+    ("a,0,0.0,0,0\n,1,1.0,1,0\n", r"line 3: character label '' must have 1\.\.200 characters"),
+    ("a,0,0.0,0,0\n" + "b" * 201 + ",0,0.0,1,0\n", r"line 3: character label 'bbbb.*1\.\.200"),
+    ("a,0,0.0,0,0\na,0,0.0,5,0\n", r"line 3 has the character and frame \(a, 0\) of line 2"),
+    ("a,0,1.0,0,0\na,1,0.5,1,0\n", r"line 3: time 0\.5 of character a does not come after"),
+])
+def test_bad_labelled_rows_get_one_line_naming_the_line_and_label(tmp_path, rows, message):
+    path = tmp_path / "bad.csv"
+    path.write_text("character,frame,time,x,y\n" + rows)
+    with pytest.raises(SceneError, match=message) as info:
+        import_trajectories(path)
+    assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("names", [["walker", "walker"], ["a,b", "c"], ["1.5", "2.5"]])
+def test_names_a_csv_cannot_keep_as_labels_leave_the_ids(names):
+    scene = simple_scene(n=2, frames=2)
+    scene.names = names
+    assert csv_export.labels(scene) is None
+    assert format_csv(scene).splitlines()[1].startswith("0,0,")

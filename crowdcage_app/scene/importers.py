@@ -62,7 +62,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .csv_export import CSV_COLUMNS
+from .csv_export import CSV_COLUMNS, MAX_LABEL
 from .model import Scene, SceneError, SpatialInteractions
 from .paths import interaction_coordinates, tangents
 from .validate import validate
@@ -131,12 +131,15 @@ class _Tracks:
     offsets : (N + 1,) int64
     points : (P, 2) float64
     times : (P,) float64
+    names : list of str, optional
+        Labels of a csv's characters; their ids are then ``0..N-1``.
     """
 
     source_ids: np.ndarray
     offsets: np.ndarray
     points: np.ndarray
     times: np.ndarray
+    names: list[str] | None = None     # csv labels, one per track
 
 
 # -- public API -----------------------------------------------------------------------
@@ -256,7 +259,8 @@ def _detect(label: str, source: Path, text: str) -> str:
 
 
 def _parse_table(label: str, lines: list[str], first_line: int, columns: int, sep: str | None,
-                 what: str, usecols: list[int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+                 what: str, usecols: list[int] | None = None, text_column: int | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """Parse non-empty ``lines`` into floats.
 
     Parameters
@@ -272,6 +276,8 @@ def _parse_table(label: str, lines: list[str], first_line: int, columns: int, se
     usecols : list of int, optional
         Parse only these columns, in this order (the others may hold anything);
         default all.
+    text_column : int, optional
+        Also return this column's fields as text, stripped.
 
     Returns
     -------
@@ -279,6 +285,8 @@ def _parse_table(label: str, lines: list[str], first_line: int, columns: int, se
         ``U`` is ``len(usecols)``, or ``columns``.
     line_numbers : (R,) int64
         File line number of each row, for messages.
+    text : list of str
+        ``R`` fields of ``text_column`` (empty without one).
     """
     rows = [line.split(sep) if line.strip() else [] for line in lines]
     counts = np.fromiter(map(len, rows), dtype=np.int64, count=len(rows))
@@ -290,6 +298,7 @@ def _parse_table(label: str, lines: list[str], first_line: int, columns: int, se
         k = int(ragged[0])
         raise TrajectoryImportError(f"{label} line {first_line + k}: expected {columns} "
                                     f"columns ({what}), got {int(counts[k])}")
+    text = [] if text_column is None else [row[text_column].strip() for row in rows if row]
     picked = list(range(columns)) if usecols is None else usecols
     if usecols is not None:
         rows = [[row[c] for c in picked] if row else [] for row in rows]
@@ -299,7 +308,7 @@ def _parse_table(label: str, lines: list[str], first_line: int, columns: int, se
         values = np.fromiter(map(float, tokens), dtype=np.float64, count=len(filled) * len(picked))
     except ValueError:
         raise _bad_token(label, rows, first_line, picked) from None
-    return values.reshape(len(filled), len(picked)), filled + first_line
+    return values.reshape(len(filled), len(picked)), filled + first_line, text
 
 
 def _bad_token(label: str, rows: list[list[str]], first_line: int,
@@ -364,8 +373,8 @@ def _sorted_unique_rows(label: str, owner: np.ndarray, frame: np.ndarray, ident:
     owner, frame : (R,) int64
         Sort keys: ``owner`` is the id (text formats) or the rank of the id's first
         appearance (csv).
-    ident : (R,) int64
-        The ids, for messages.
+    ident : (R,) int64 or object
+        The ids (or csv labels), for messages.
     values : (R, C) float64
         Whole rows, to tell exact duplicates from conflicting ones.
     id_name : str
@@ -391,7 +400,7 @@ def _sorted_unique_rows(label: str, owner: np.ndarray, frame: np.ndarray, ident:
     if len(clash):
         r = int(clash[0])
         where = (f"line {int(line_numbers[order[r]])} has the {id_name} and frame "
-                 f"({int(ident[order[r]])}, {int(f[r])}) of line "
+                 f"({ident[order[r]]}, {int(f[r])}) of line "
                  f"{int(line_numbers[order[head[r]]])} with other values")
         if conflicts_are_errors:
             raise TrajectoryImportError(f"{label} {where}")
@@ -406,7 +415,7 @@ def _sorted_unique_rows(label: str, owner: np.ndarray, frame: np.ndarray, ident:
 def _read_table(label: str, text: str, fmt: str, layout: _Layout, dt: float,
                 max_gap_steps: float, warnings: list[str]) -> tuple[_Tracks, int]:
     """Tracks of a whitespace text format, and its inferred frame step."""
-    values, line_numbers = _parse_table(label, text.split("\n"), 1, layout.columns, None, fmt)
+    values, line_numbers, _ = _parse_table(label, text.split("\n"), 1, layout.columns, None, fmt)
     _require_finite(label, values, line_numbers, {"frame": layout.frame, "id": layout.ident,
                                                   "x": layout.x, "y": layout.y})
     ident = _integers(label, values[:, layout.ident], line_numbers, "id")
@@ -466,15 +475,26 @@ def _read_csv(label: str, text: str, dt: float | None,
     extra = [name for name in header if name not in CSV_COLUMNS]
     if extra:
         warnings.append(f"ignored csv columns {', '.join(map(repr, extra))}")
-    values, line_numbers = _parse_table(label, lines[h + 1:], h + 2, len(header), ",", "csv",
-                                        [header.index(name) for name in CSV_COLUMNS])
+    numeric = [header.index(name) for name in CSV_COLUMNS[1:]]
+    numbers, line_numbers, cells = _parse_table(label, lines[h + 1:], h + 2, len(header), ",",
+                                                "csv", numeric, header.index("character"))
+    labels = _labels(label, cells, line_numbers)
+    if labels is None:
+        character = np.fromiter(map(float, cells), dtype=np.float64, count=len(cells))
+    else:
+        # Labels are characters by first appearance; the rank stands in for an id.
+        _, first_row, inverse = np.unique(np.array(cells, dtype=object), return_index=True,
+                                          return_inverse=True)
+        character = np.argsort(np.argsort(first_row))[inverse].astype(np.float64)
+    values = np.column_stack([character, numbers])
     col = {name: k for k, name in enumerate(CSV_COLUMNS)}
     _require_finite(label, values, line_numbers, col)
     ident = _integers(label, values[:, col["character"]], line_numbers, "character")
     frame = _integers(label, values[:, col["frame"]], line_numbers, "frame")
     _, first_row, inverse = np.unique(ident, return_index=True, return_inverse=True)
     rank = np.argsort(np.argsort(first_row))[inverse]
-    rows = _sorted_unique_rows(label, rank, frame, ident, values, line_numbers, "character",
+    shown = ident if labels is None else np.array(cells, dtype=object)
+    rows = _sorted_unique_rows(label, rank, frame, shown, values, line_numbers, "character",
                                True, warnings)
     ident, times = ident[rows], values[rows, col["time"]]
     same = ident[1:] == ident[:-1]
@@ -483,7 +503,7 @@ def _read_csv(label: str, text: str, dt: float | None,
         r = int(late[0])
         raise TrajectoryImportError(
             f"{label} line {int(line_numbers[rows[r + 1]])}: time {float(times[r + 1])!r} of "
-            f"character {int(ident[r])} does not come after {float(times[r])!r} (line "
+            f"character {shown[rows[r]]} does not come after {float(times[r])!r} (line "
             f"{int(line_numbers[rows[r]])}); times must increase with the frame")
     starts = np.concatenate([[0], np.flatnonzero(~same) + 1])
     if dt is None:
@@ -496,8 +516,31 @@ def _read_csv(label: str, text: str, dt: float | None,
                             "frames, or the steps are extreme): assumed 1 frame per second")
             dt = 1.0
     points = values[rows][:, [col["x"], col["y"]]]
+    names = None
+    if labels is not None:
+        names = [cells[r] for r in rows[starts].tolist()]
+        warnings.append(f"the character column holds labels: they became the names of the "
+                        f"{_count(len(names), 'character')}, with ids 0..{len(names) - 1} in "
+                        f"order of first appearance")
     return _Tracks(ident[starts], np.append(starts, len(rows)).astype(np.int64), points,
-                   times), float(dt)
+                   times, names), float(dt)
+
+
+def _labels(label: str, cells: list[str], line_numbers: np.ndarray) -> list[str] | None:
+    """``cells`` when the character column holds labels (a field that is not a number),
+    None when it holds numbers (ids, checked as before)."""
+    try:
+        for cell in cells:
+            float(cell)
+        return None
+    except ValueError:
+        pass
+    for r, cell in enumerate(cells):
+        if not cell or len(cell) > MAX_LABEL:
+            raise TrajectoryImportError(
+                f"{label} line {int(line_numbers[r])}: character label {cell[:40]!r} must have "
+                f"1..{MAX_LABEL} characters")
+    return cells
 
 
 def _make_scene(tracks: _Tracks, dt: float, warnings: list[str]) -> Scene:
@@ -511,6 +554,8 @@ def _make_scene(tracks: _Tracks, dt: float, warnings: list[str]) -> Scene:
     ids = source.copy()
     ids[~first_piece] = source.max() + 1 + np.arange(int((~first_piece).sum()))
     names = [str(s) if p == 1 else f"{s}.{p}" for s, p in zip(source.tolist(), piece.tolist())]
+    if tracks.names is not None:
+        names = list(tracks.names)
     single = np.flatnonzero(np.diff(tracks.offsets) == 1)
     if len(single):
         warnings.append(f"kept {_count(len(single), 'single-frame character')} (standing "
