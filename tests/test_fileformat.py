@@ -322,3 +322,23 @@ def test_a_save_removes_what_killed_saves_left_and_nothing_younger(tmp_path):
     assert fresh.exists()                # maybe another process's save in progress
     assert other.exists()                # another file's
     assert load_scene(target).n_characters == 3
+
+
+def test_a_save_checks_what_it_writes_and_not_the_coordinates_it_leaves_out(tmp_path):
+    """The coordinates of a cage that knows its rest locations are not in the file, so
+    a save does not scan them (the largest array of a scene); everything written is
+    still checked, and a load computes the coordinates again."""
+    from crowdcage_app.scene.samples import march
+
+    scene = march()
+    session = EditSession(scene)
+    cage_id = session.lasso([[0, -10], [20, -10], [20, 10], [0, 10]])
+    good = session.cage(cage_id).mvc.copy()
+    session.cage(cage_id).mvc[0, 0] = np.nan       # not written: the save goes through
+    path = tmp_path / "caged.crowd"
+    save_scene(scene, path)
+    assert np.array_equal(load_scene(path).cages[0].mvc, good)
+    session.cage(cage_id).rest[0, 0] = np.nan      # written: refused, nothing saved
+    with pytest.raises(SceneError, match=r"cage .*rest: non-finite"):
+        save_scene(scene, tmp_path / "other.crowd")
+    assert not (tmp_path / "other.crowd").exists()

@@ -106,7 +106,8 @@ def save_scene(scene: Scene, path: str | os.PathLike) -> None:
     SceneFileError
         The file cannot be written; the previous file at ``path`` is unchanged.
     """
-    validate(scene)
+    # Coordinates left out of the file are not worth checking (a load derives them).
+    validate(scene, derived={c.id for c in scene.cages if _derivable(c)})
     arrays: dict[str, np.ndarray] = {}
     stored = dataclasses.replace(scene, cages=[_for_file(c) for c in scene.cages])
     manifest = {"format": FORMAT_NAME, "version": FORMAT_VERSION,

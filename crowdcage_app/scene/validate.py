@@ -6,6 +6,7 @@ one is to blame, the character, so a broken file or importer says what is wrong.
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from typing import Any
 
 import numpy as np
@@ -77,8 +78,17 @@ def _character_of(scene: Scene, point: int) -> int:
     return int(np.searchsorted(scene.offsets, point, side="right") - 1)
 
 
-def validate(scene: Scene) -> Scene:
-    """Raise :class:`SceneError` unless ``scene`` is consistent; return it otherwise."""
+def validate(scene: Scene, derived: Collection[str] = ()) -> Scene:
+    """Raise :class:`SceneError` unless ``scene`` is consistent; return it otherwise.
+
+    Parameters
+    ----------
+    scene : Scene
+    derived : collection of str
+        Ids of cages whose mean value coordinates are about to be left out of a file
+        (a load computes them from the rest locations): their shape is checked, their
+        values are not.
+    """
     n = len(scene.names)
     if not all(isinstance(s, str) for s in scene.names):
         raise SceneError("names: every character name must be a string")
@@ -129,7 +139,7 @@ def validate(scene: Scene) -> Scene:
         if cage.id in seen:
             raise SceneError(f"cages: id {cage.id!r} is used more than once")
         seen.add(cage.id)
-        check_cage(cage, p, n)
+        check_cage(cage, p, n, values_of_mvc=cage.id not in derived)
     return scene
 
 
@@ -153,13 +163,18 @@ def _check_interactions(kind: str, inter: Any, scene: Scene) -> None:
                              f"{scene.describe(int(chars[r]))}, which has {int(sizes[chars[r]])}")
 
 
-def check_cage(cage: Cage, n_points: int, n_characters: int) -> None:
-    """Raise unless the cage's arrays agree with each other and with the scene's size."""
+def check_cage(cage: Cage, n_points: int, n_characters: int, values_of_mvc: bool = True) -> None:
+    """Raise unless the cage's arrays agree with each other and with the scene's size.
+
+    ``values_of_mvc=False`` skips the finiteness of the coordinates (the largest
+    array of a scene), for a save that leaves them out of the file.
+    """
     owner = f"cage {cage.id!r}"
     if cage.space not in Cage.SPACES:
         raise SceneError(f"{owner}.space: {cage.space!r} is not one of {Cage.SPACES}")
     k = len(cage.point_indices)
-    check_record_arrays(owner, cage, {"mvc": k, "padding": k})
+    check_record_arrays(owner, cage, {"mvc": k, "padding": k},
+                        skip_finite=() if values_of_mvc else ("mvc",))
     m = len(cage.boundary)
     if m < 3:
         raise SceneError(f"{owner}.boundary: a cage needs at least 3 vertices, got {m}")
