@@ -190,7 +190,7 @@ def test_the_report_names_every_collision_and_choice(crossing, crossing_resolved
     # not: pushing alone clears the crossing within 1.5 m (issue 14).
     assert report["strategy_counts"]["yield"] == 0
     if report["strategy"] == "auto":
-        assert report["auto"] == {"chosen": "push", "max_push_m": 1.5,
+        assert report["auto"] == {"chosen": "push", "max_push_m": 1.5, "wait_cost": 1.0,
                                   "push_trial": {"iterations": report["iterations"],
                                                  "abandoned": False}}
         assert report["waits"]["max_s"] == 0.0 and report["deviation"]["max_m"] <= 1.5
@@ -212,10 +212,10 @@ def test_a_translated_rectangle_moves_its_points_through_their_mvc_by_the_transl
     assert np.allclose(mean_value_coordinates(inside, cage) @ (cage + d), inside + d, atol=1e-12)
 
 
-def test_crossing_at_half_a_metre_is_cleared_once_walkers_yield(crossing):
+def test_crossing_at_half_a_metre_is_cleared_once_walkers_plan_pace_and_lanes(crossing):
     # Files 1 m apart are too dense for a walker to be pushed through at r = 0.5
     # (it needs 2 r / cos 45 deg = 1.41 m): the cages alone leave collisions, auto
-    # lets the later arrivals wait first.
+    # lets the walkers plan their pace and lanes first (solve/collision_zipper.py).
     points, times, report = avoid_collisions(crossing, 0.5)
     assert report["strategy"] == "auto" and report["strategy_counts"]["yield"] > 0
     assert report["converged"] and report["pairs_closer_than_r_after"] == 0
@@ -223,8 +223,16 @@ def test_crossing_at_half_a_metre_is_cleared_once_walkers_yield(crossing):
     assert report["collisions"]["found"] == report["collisions"]["fixed"] == 559
     assert first_time_reversal(times, crossing.offsets) is None
     ratio = np.delete(np.diff(times) / np.diff(crossing.times), crossing.offsets[1:-1] - 1)
-    assert ratio.min() >= 0.3 and ratio.max() <= 3.0
-    assert turning_change(crossing, points).max() < 0.07
+    assert ratio.min() >= 1 / 1.3 - 1e-9 and ratio.max() <= 1 / 0.4 + 1e-9   # the plan's rates
+    # Issue 14's figures (README): waits were up to 11.5 s (mean 5.3 s) and paths
+    # moved up to 3.2 m with the first-come yield stage; the target (3 s, mean 1.5 s)
+    # is not met.
+    assert report["waits"]["max_s"] <= 4.0 + 1e-9 and report["waits"]["mean_s"] < 2.5
+    assert report["deviation"]["max_m"] <= 1.7     # lanes 1.5, the cages' last pushes
+    # Side-steps turn a heading faster than the cages' blends (0.07 rad a frame): most
+    # walkers stay under 0.2, a few reach 0.71 (side-stepping while they slow down).
+    turning = turning_change(crossing, points)
+    assert np.median(turning) < 0.15 and turning.max() < 0.8
     walls = shapely.union_all([shapely.Polygon(crossing.obstacles.polygon(o))
                                for o in range(len(crossing.obstacles))])
     assert shapely.distance(walls, shapely.points(points)).min() >= 0.5 - 1e-9
@@ -392,17 +400,21 @@ def test_a_head_on_pair_is_resolved_by_slowing_one_down():
     assert times[0] == scene.times[0] and times[scene.offsets[1] - 1] == scene.times[scene.offsets[1] - 1]
 
 
-def test_auto_chooses_per_collision_and_says_why():
+def test_auto_plans_first_and_says_what_each_collision_got():
     scene = head_on_pair()
-    # max_push 0: pushing alone is never enough, so auto decides per collision.
-    _, _, report = avoid_collisions(scene, 0.5, strategy="auto", max_push=0.0)
+    # max_push 0: pushing alone is never enough, so the walkers plan pace and lanes.
+    points, times, report = avoid_collisions(scene, 0.5, strategy="auto", max_push=0.0)
     assert report["auto"]["chosen"] == "wait" and report["auto"]["push_trial"]["abandoned"]
     first = report["choices"][0]
-    assert first["strategy"] in ("spatial", "temporal")
+    assert first["strategy"] == "yield" and first["spatial_cost_m"] > 0
+    assert report["collisions"]["left"] == 0 and close_pairs(scene, points, times, 0.5) == set()
+    # Later iterations choose per collision (push or warp) by the stated rule.
     rule = RelaxParams().prefer_space
-    cheaper = "temporal" if first["temporal_cost_m"] < rule * first["spatial_cost_m"] else "spatial"
-    assert first["strategy"] == cheaper
-    assert report["collisions"]["left"] == 0
+    for choice in report["choices"]:
+        if choice["strategy"] in ("spatial", "temporal"):
+            cheaper = ("temporal" if choice["temporal_cost_m"] < rule * choice["spatial_cost_m"]
+                       else "spatial")
+            assert choice["strategy"] == cheaper
 
 
 # -- refusals, cancel, undo -------------------------------------------------------------
@@ -413,6 +425,8 @@ def test_auto_chooses_per_collision_and_says_why():
     ({"radius": 0.5, "max_iterations": 2.5}, "max_iterations"),
     ({"radius": 0.5, "strategy": "magic"}, "strategy"),
     ({"radius": 0.5, "max_push": -1.0}, "max_push"), ({"radius": 0.5, "max_push": float("nan")}, "max_push"),
+    ({"radius": 0.5, "wait_cost": 0.0}, r"wait_cost: must be a number in \[0\.01, 100\]"),
+    ({"radius": 0.5, "wait_cost": float("inf")}, "wait_cost"), ({"radius": 0.5, "wait_cost": "1"}, "wait_cost"),
 ])
 def test_bad_parameters_are_refused_in_one_line(kwargs, message):
     scene = head_on_pair()

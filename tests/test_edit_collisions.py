@@ -79,3 +79,18 @@ def test_summary_says_what_changed_in_one_line():
     report["time_shift"] = {"max_s": 0.0, "warped_characters": 0}
     report["deviation"] = {"max_m": 0.44}
     assert summary(report) == "12 close pairs -> 2 (r = 0.30 m); paths moved up to 0.4 m"
+
+
+def test_the_waiting_cost_reaches_the_planner_from_a_script_and_from_the_session_params():
+    from crowdcage_app.edit.script import run_script
+
+    from test_collisions import head_on_pair
+
+    session = EditSession(head_on_pair())
+    reports = run_script(session, [{"op": "avoid_collisions", "radius": 0.5, "max_push": 0.0,
+                                    "wait_cost": 3.0}])
+    result = reports[-1]["result"]
+    assert result["auto"]["wait_cost"] == 3.0 and result["collisions"]["left"] == 0
+    session.undo()
+    session.params.collision_wait_cost = 0.25
+    assert session.avoid_collisions(radius=0.5, max_push=0.0)["auto"]["wait_cost"] == 0.25

@@ -102,6 +102,8 @@ def test_a_deeply_nested_script_is_refused(tmp_path):
      r"max_iterations: must be an integer in \[1, 1000\]"),
     ({"op": "avoid_collisions", "max_push": -1},
      r"max_push: must be a distance >= 0"),
+    ({"op": "avoid_collisions", "wait_cost": 1e6},
+     r"wait_cost: must be a number in \[0\.01, 100\]"),
 ])
 def test_parameters_out_of_range_are_refused_with_their_range(op, message):
     session = EditSession(load_scene(MARCH))

@@ -190,7 +190,10 @@ def test_import_with_clip_and_export_bvh_and_usd(tmp_path, capsys, walkers_csv):
     assert len(np.unique(scene.clip_phase)) == len(CHOSEN)
     code, out, err = run(capsys, "export", scene_path, "--format", "bvh", "-o", tmp_path / "bvh")
     assert code == 0 and f"{len(CHOSEN)} BVH files" in out, err
-    assert sorted(p.name for p in (tmp_path / "bvh").iterdir()) == sorted(f"{i}.bvh" for i in CHOSEN)
+    # The CSV kept the march's names (labels), so the files are named after them.
+    march = load_scene(SAMPLE_SCENES / "march.crowd")
+    names = safe_names([march.names[i] for i in CHOSEN], march.ids[CHOSEN])
+    assert sorted(p.name for p in (tmp_path / "bvh").iterdir()) == sorted(f"{n}.bvh" for n in names)
     pytest.importorskip("pxr")
     code, out, err = run(capsys, "export", scene_path, "--format", "usd", "-o", tmp_path / "walkers.usda")
     assert code == 0 and f"{len(CHOSEN)} skeletons" in out, err

@@ -601,14 +601,16 @@ def test_resolve_collisions_from_the_menu_is_one_undo_step(crossing, qtbot):
                         r"1\.5 m\)", win.statusBar().currentMessage())
     key(win, Key.Key_Z, CTRL)
     assert records_equal(win.session.scene, before)
-    # With "Push alone up to" 0 walkers wait: those end later, playback reaches their
-    # last frames, the time-track view (framing every track before) frames them still,
-    # and the status bar says what changed.
+    framed = win.track.viewbox.viewRange()[0]
+    # With "Push alone up to" 0 walkers wait (and catch up where their tracks leave
+    # time for it): playback reaches every last frame, the time-track view (framing
+    # every track before) frames them still, and the status bar says what changed.
     win.params_panel.boxes["Push alone up to (m)"].setValue(0.0)
     win.actions["resolve"].trigger()
     settle(win, qtbot)
     end = float(win.session.scene.times.max())
-    assert end > before.times.max() + 1.0
+    assert end >= before.times.max()
+    assert not np.array_equal(win.session.scene.times, before.times)
     win.set_time(end + 100.0)
     assert win.current_time == end
     shown = win.track.viewbox.viewRange()[0]
@@ -619,7 +621,7 @@ def test_resolve_collisions_from_the_menu_is_one_undo_step(crossing, qtbot):
     key(win, Key.Key_Z, CTRL)
     assert records_equal(win.session.scene, before)
     assert win.t1 == before.times.max()
-    assert win.track.viewbox.viewRange()[0][1] < end
+    assert win.track.viewbox.viewRange()[0][1] == pytest.approx(framed[1])
 
 
 def test_resolve_after_each_release_runs_once_the_drag_is_committed(crossing, qtbot):

@@ -34,8 +34,9 @@ from .rows import bench_row
 SAMPLE_SCENES = Path(__file__).resolve().parents[2] / "sample_scenes"
 DEFAULT_ROWS = ("a", "b", "c", "d")
 DEFAULT_REPEAT = 20
-#: Most runs of the collision figure (each takes about a second).
-COLLISION_REPEAT = 5
+#: Most runs of the collision figure (at r = 0.5 each takes tens of seconds: the
+#: walkers plan their pace and lanes; at 0.3 about a second).
+COLLISION_REPEAT = 3
 PROG = "crowdcage-bench"
 
 

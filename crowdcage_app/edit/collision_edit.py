@@ -26,6 +26,7 @@ from ..scene.model import Scene
 from ..solve.collision_detect import Collisions, CollisionError, ObstacleField, expand_ranges
 from ..solve.collision_resolve import (CLEARED, NONE, SPATIAL, STRATEGIES, TEMPORAL, YIELD,
                                        Handled, RelaxLog, RelaxParams, relax)
+from ..solve.collision_zipper import ZipperParams
 
 __all__ = ["Cancelled", "CollisionError", "avoid_collisions",
            "bench_collisions", "resolve_cage_overlap"]
@@ -34,6 +35,10 @@ _OUTCOME = {SPATIAL: "spatial", TEMPORAL: "temporal", NONE: "none", CLEARED: "cl
             YIELD: "yield"}
 #: ``auto`` keeps a push-only result that moves no point farther than this (metres).
 MAX_PUSH = 1.5
+#: ``auto``'s price of a second of waiting, against 1 for a metre of side-step (per second).
+WAIT_COST = 1.0
+#: The range of ``wait_cost``.
+WAIT_COST_RANGE = (0.01, 100.0)
 #: What to do with the cages of an overlap afterwards (the session builds them).
 KEEP = ("original", "merged")
 
@@ -45,7 +50,8 @@ class Cancelled(Exception):
 def avoid_collisions(scene: Scene, radius: float, max_iterations: int = 50,
                      obstacles_only: bool = False, strategy: str = "auto",
                      progress: Callable[[int, int], None] | None = None,
-                     cancel: Callable[[], bool] | None = None, max_push: float = MAX_PUSH
+                     cancel: Callable[[], bool] | None = None, max_push: float = MAX_PUSH,
+                     wait_cost: float = WAIT_COST
                      ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     """Resolve collisions between characters and with obstacles, without touching ``scene``.
 
@@ -71,6 +77,10 @@ def avoid_collisions(scene: Scene, radius: float, max_iterations: int = 50,
         Polled before every iteration; True aborts with :class:`Cancelled`.
     max_push : float
         Metres, >= 0 (``inf``: any push that clears): see ``strategy``.
+    wait_cost : float
+        In :data:`WAIT_COST_RANGE`: when walkers plan their pace and lanes
+        (:mod:`crowdcage_app.solve.collision_zipper`), the price of a second of waiting
+        per second, against 1 for a metre of side-step per second.
 
     Returns
     -------
@@ -86,16 +96,17 @@ def avoid_collisions(scene: Scene, radius: float, max_iterations: int = 50,
         A bad parameter (one line, before any work).
     Cancelled
     """
-    _check(scene, radius, max_iterations, strategy, max_push)
+    _check(scene, radius, max_iterations, strategy, max_push, wait_cost)
     return _run(scene, float(radius), int(max_iterations), obstacles_only, strategy,
-                None, None, progress, cancel, float(max_push))
+                None, None, progress, cancel, float(max_push), float(wait_cost))
 
 
 def resolve_cage_overlap(scene: Scene, cage_ids: Sequence[str], radius: float,
                          max_iterations: int = 50, strategy: str = "spatial",
                          keep: str = "original",
                          progress: Callable[[int, int], None] | None = None,
-                         cancel: Callable[[], bool] | None = None, max_push: float = MAX_PUSH
+                         cancel: Callable[[], bool] | None = None, max_push: float = MAX_PUSH,
+                         wait_cost: float = WAIT_COST
                          ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     """Resolve the collisions between the characters of cages laid over each other.
 
@@ -110,7 +121,7 @@ def resolve_cage_overlap(scene: Scene, cage_ids: Sequence[str], radius: float,
         Read only.
     cage_ids : sequence of str
         At least two spatial cages of the scene.
-    radius, max_iterations, strategy, progress, cancel, max_push
+    radius, max_iterations, strategy, progress, cancel, max_push, wait_cost
         As :func:`avoid_collisions`.
     keep : {"original", "merged"}
         For further editing afterwards: rebuild the original cages around their moved
@@ -123,7 +134,7 @@ def resolve_cage_overlap(scene: Scene, cage_ids: Sequence[str], radius: float,
         ``cage_ids`` and the ascending ``point_indices`` of all their points (what a
         merged cage encloses).
     """
-    _check(scene, radius, max_iterations, strategy, max_push)
+    _check(scene, radius, max_iterations, strategy, max_push, wait_cost)
     if keep not in KEEP:
         raise CollisionError(f"keep: {keep!r} is not one of {KEEP}")
     ids = list(cage_ids)
@@ -145,7 +156,8 @@ def resolve_cage_overlap(scene: Scene, cage_ids: Sequence[str], radius: float,
     active = np.zeros(scene.n_characters, dtype=bool)
     active[np.searchsorted(scene.offsets, index, side="right") - 1] = True
     points, times, report = _run(scene, float(radius), int(max_iterations), False, strategy,
-                                 movable, active, progress, cancel, float(max_push))
+                                 movable, active, progress, cancel, float(max_push),
+                                 float(wait_cost))
     report["cages"] = {"keep": keep, "cage_ids": ids, "point_indices": index.tolist()}
     return points, times, report
 
@@ -227,7 +239,7 @@ def bench_collisions(scene_path: str | Path = "sample_scenes/crossing.crowd",
 
 # -- internals ----------------------------------------------------------------------------
 def _check(scene: Scene, radius: Any, max_iterations: Any, strategy: Any,
-           max_push: Any = MAX_PUSH) -> None:
+           max_push: Any = MAX_PUSH, wait_cost: Any = WAIT_COST) -> None:
     """One-line :class:`CollisionError` for the first bad parameter."""
     lo, hi = COLLISION_RADIUS
     if (isinstance(radius, bool) or not isinstance(radius, numbers.Real)
@@ -245,6 +257,11 @@ def _check(scene: Scene, radius: Any, max_iterations: Any, strategy: Any,
             or math.isnan(max_push) or max_push < 0):
         raise CollisionError(f"max_push: must be a distance >= 0 in metres (inf: any), "
                              f"got {max_push!r}")
+    lo, hi = WAIT_COST_RANGE
+    if (isinstance(wait_cost, bool) or not isinstance(wait_cost, numbers.Real)
+            or not math.isfinite(wait_cost) or not lo <= wait_cost <= hi):
+        raise CollisionError(f"wait_cost: must be a number in [{lo:g}, {hi:g}] (a second of "
+                             f"waiting against 1 for a metre aside), got {wait_cost!r}")
     if scene.n_characters == 0:
         raise CollisionError("scene: has no characters, so nothing can collide")
     if not (np.isfinite(scene.points).all() and np.isfinite(scene.times).all()):
@@ -254,7 +271,8 @@ def _check(scene: Scene, radius: Any, max_iterations: Any, strategy: Any,
 def _run(scene: Scene, radius: float, max_iterations: int, obstacles_only: bool, strategy: str,
          movable: np.ndarray | None, active: np.ndarray | None,
          progress: Callable[[int, int], None] | None, cancel: Callable[[], bool] | None,
-         max_push: float = MAX_PUSH) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+         max_push: float = MAX_PUSH, wait_cost: float = WAIT_COST
+         ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     """One run; ``auto`` first tries pushing alone within ``max_push`` (see
     :func:`avoid_collisions`) and reports what it chose in ``report["auto"]``."""
     start = time.perf_counter()
@@ -274,12 +292,14 @@ def _run(scene: Scene, radius: float, max_iterations: int, obstacles_only: bool,
     else:
         points, times, log = _relax(scene, radius, max_iterations, obstacles_only, strategy,
                                     movable, active, stage(runs - 1), cancel,
-                                    found=None if trial is None else trial.found)
+                                    found=None if trial is None else trial.found,
+                                    wait_cost=wait_cost)
     if progress is not None:
         progress(total, total)
     report = _report(scene, points, times, log, radius, strategy, obstacles_only)
     if trial is not None:
         report["auto"] = {"chosen": "push" if log is trial else "wait", "max_push_m": max_push,
+                          "wait_cost": wait_cost,
                           "push_trial": {"iterations": trial.iterations,
                                          "abandoned": trial.abandoned}}
     report["wall_ms"] = (time.perf_counter() - start) * 1e3
@@ -289,8 +309,8 @@ def _run(scene: Scene, radius: float, max_iterations: int, obstacles_only: bool,
 def _relax(scene: Scene, radius: float, max_iterations: int, obstacles_only: bool, strategy: str,
            movable: np.ndarray | None, active: np.ndarray | None,
            progress: Callable[[int, int], None] | None, cancel: Callable[[], bool] | None,
-           max_deviation: float = np.inf, found: Collisions | None = None
-           ) -> tuple[np.ndarray, np.ndarray, RelaxLog]:
+           max_deviation: float = np.inf, found: Collisions | None = None,
+           wait_cost: float = WAIT_COST) -> tuple[np.ndarray, np.ndarray, RelaxLog]:
     """:func:`~crowdcage_app.solve.collision_resolve.relax` on the scene, with the
     progress and cancel callbacks."""
 
@@ -305,7 +325,8 @@ def _relax(scene: Scene, radius: float, max_iterations: int, obstacles_only: boo
              if len(scene.obstacles) else None)
     return relax(scene.points, scene.times, scene.offsets, radius, max_iterations,
                  obstacles=field, obstacles_only=obstacles_only, strategy=strategy,
-                 movable=movable, active=active, params=RelaxParams(),
+                 movable=movable, active=active,
+                 params=RelaxParams(zipper=ZipperParams(wait=wait_cost)),
                  on_iteration=on_iteration, max_deviation=max_deviation, found=found)
 
 

@@ -40,7 +40,7 @@ OPS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "delete": (("cage",), ()),
     "set_cage": (("cage", "boundary_interactions"), ()),
     "avoid_collisions": ((), ("radius", "max_iterations", "obstacles_only", "strategy",
-                              "max_push")),
+                              "max_push", "wait_cost")),
     "resolve_overlap": (("cages",), ("radius", "keep", "strategy")),
     "undo": ((), ()),
     "redo": ((), ()),
@@ -112,7 +112,8 @@ def _apply(session: EditSession, op: dict[str, Any]) -> Any:
                                         max_iterations=op.get("max_iterations"),
                                         obstacles_only=bool(op.get("obstacles_only", False)),
                                         strategy=op.get("strategy"),
-                                        max_push=op.get("max_push"))
+                                        max_push=op.get("max_push"),
+                                        wait_cost=op.get("wait_cost"))
     if name == "resolve_overlap":
         return session.resolve_overlap(op["cages"], radius=op.get("radius"),
                                        keep=op.get("keep", "original"), strategy=op.get("strategy"))

@@ -34,7 +34,7 @@ from .commands import (AttachClip, MoveCagePoints, ReplaceCages, ReplacePaths,
                        ReplaceTrackRows)
 from .history import MAX_BYTES, MAX_STEPS, Command, History
 from .quality import changed_interactions
-from .collision_edit import MAX_PUSH
+from .collision_edit import MAX_PUSH, WAIT_COST
 from .frame_bounds import MAX_AMPLIFICATION
 from .handles import DRAG_MODELS, EditError, Handle, check_model
 from .spatial_edit import SpatialGesture
@@ -59,6 +59,7 @@ class EditParams:
     collision_radius: float = 0.5         # metres
     collision_strategy: str = "auto"      # "auto" (walkers may wait), "spatial", "temporal"
     collision_max_push: float = MAX_PUSH  # metres: auto keeps a push-only result within it
+    collision_wait_cost: float = WAIT_COST   # auto: a second of waiting against a metre aside
     boundary_interactions: str = Cage.BOUNDARY_INTERACTIONS[0]   # new spatial cages
     max_amplification: float = MAX_AMPLIFICATION   # no point of a frame moves more x the handle
     drag_model: str = DRAG_MODELS[0]      # "landing" (hard handles, bounded frames) or "paper"
@@ -538,7 +539,8 @@ class EditSession:
     def avoid_collisions(self, radius: float | None = None, max_iterations: int | None = None,
                          obstacles_only: bool = False, strategy: str | None = None,
                          progress: Any = None, cancel: Any = None,
-                         max_push: float | None = None) -> dict[str, Any]:
+                         max_push: float | None = None,
+                         wait_cost: float | None = None) -> dict[str, Any]:
         """Resolve collisions between characters and with obstacles (section 6): one step.
 
         Cages whose points moved are rebuilt around the new positions in the same undo
@@ -546,12 +548,14 @@ class EditSession:
         :func:`crowdcage_app.edit.collision_edit.avoid_collisions`.
         """
         return self.commit(self.prepare_avoid_collisions(radius, max_iterations, obstacles_only,
-                                                         strategy, progress, cancel, max_push))
+                                                         strategy, progress, cancel, max_push,
+                                                         wait_cost))
 
     def prepare_avoid_collisions(self, radius: float | None = None,
                                  max_iterations: int | None = None, obstacles_only: bool = False,
                                  strategy: str | None = None, progress: Any = None,
-                                 cancel: Any = None, max_push: float | None = None) -> Prepared:
+                                 cancel: Any = None, max_push: float | None = None,
+                                 wait_cost: float | None = None) -> Prepared:
         """:meth:`avoid_collisions`, computed and not applied."""
         from .collision_edit import avoid_collisions as resolve
 
@@ -561,7 +565,8 @@ class EditSession:
             scene, self.params.collision_radius if radius is None else radius,
             50 if max_iterations is None else max_iterations, obstacles_only,
             self.params.collision_strategy if strategy is None else strategy, progress, cancel,
-            self.params.collision_max_push if max_push is None else max_push)
+            self.params.collision_max_push if max_push is None else max_push,
+            self.params.collision_wait_cost if wait_cost is None else wait_cost)
         stale = set(report["stale_cages"])
         after = [self._rebuilt(c, c.point_indices, points, times) if c.id in stale else c
                  for c in scene.cages]
@@ -593,7 +598,8 @@ class EditSession:
         points, times, report = resolve_cage_overlap(
             scene, cage_ids, self.params.collision_radius if radius is None else radius,
             strategy=self.params.collision_strategy if strategy is None else strategy,
-            keep=keep, progress=progress, cancel=cancel, max_push=self.params.collision_max_push)
+            keep=keep, progress=progress, cancel=cancel, max_push=self.params.collision_max_push,
+            wait_cost=self.params.collision_wait_cost)
         ids = set(cage_ids)
         if keep == "merged":
             first = self.cage(next(iter(cage_ids)))

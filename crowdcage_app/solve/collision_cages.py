@@ -44,10 +44,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geometry.padding import smoothstep
 from ..scene.paths import rotate90
 from .collision_detect import (Collisions, ObstacleField, Tracks, expand_ranges, group_reduce,
                                point_segment_distance, segment_distance)
-from .collision_warp import YieldParams, ease
+from .collision_zipper import ZipperParams
+
+#: Largest slope of :func:`ease` (at 1/2): 1.5 * 1.5.
+EASE_SLOPE = 2.25
+
+
+def ease(x: np.ndarray) -> np.ndarray:
+    """``smoothstep(smoothstep(x))``: 0 to 1 with zero first and second derivative at the ends."""
+    return smoothstep(smoothstep(x))
 
 
 def window_weights(t: np.ndarray, t0: np.ndarray, t1: np.ndarray, ramp: np.ndarray) -> np.ndarray:
@@ -66,6 +75,7 @@ class RelaxParams:
     push: float = 1.0 / 3.0           # cage translation per iteration, in units of r
     ramp: tuple[float, float] = (3.0, 1.0)   # cage ramp: first push, smallest
     reach: float = 3.0                # neighbour line beyond a collider, first push
+    reach_after_yield: float = 0.0    # the same after the yield stage (colliders alone)
     shrink: float = 0.85              # per repeated push of the same pair
     parallel_deg: float = 30.0        # semi-parallel: headings within this angle
     stand_speed: float = 0.2          # slower than this (m/s): standing
@@ -82,7 +92,7 @@ class RelaxParams:
     target: float = 1.05              # a push aims at this distance, in units of r
     progress: float = 0.5             # a push keeps walkers above this fraction of their speed
     prefer_space: float = 0.5         # auto: a warp wins when cheaper than this times a push
-    yielding: YieldParams = YieldParams()   # auto: who waits where groups cross, first
+    zipper: ZipperParams = ZipperParams()   # auto: pace and lanes where groups cross, first
 
 
 def motion_at(tracks: Tracks, chars: np.ndarray, t: np.ndarray, window: float | np.ndarray

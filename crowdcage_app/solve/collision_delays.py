@@ -18,9 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .collision_cages import RelaxParams, motion_at, window_weights
+from .collision_cages import EASE_SLOPE, RelaxParams, motion_at, window_weights
 from .collision_detect import Collisions, Tracks, expand_ranges, group_reduce
-from .collision_warp import EASE_SLOPE
 
 
 @dataclass(frozen=True)

@@ -13,9 +13,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..scene.paths import rotate90
-from .collision_cages import RelaxParams, motion_at, window_weights
+from .collision_cages import EASE_SLOPE, RelaxParams, motion_at, window_weights
 from .collision_detect import ObstacleField, Tracks, expand_ranges, group_reduce
-from .collision_warp import EASE_SLOPE
 
 
 def obstacle_pushes(tracks: Tracks, field: ObstacleField, params: RelaxParams,

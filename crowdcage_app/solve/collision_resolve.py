@@ -12,13 +12,12 @@ already parted is skipped.
 Local cages (:mod:`.collision_cages`), obstacles (:mod:`.collision_obstacles`) and
 time warps (:mod:`.collision_delays`) are described in their modules.
 
-Yield stage (``strategy="auto"``, :mod:`.collision_warp`)
-    Before the first iteration, where groups cross, the later arrivals wait: each
-    character is delayed through its conflict zone just enough to pass the ones that
-    reached theirs earlier, a follower at least as long as the one ahead, eased in and
-    out within the snapback range.  Crossing files too dense to push through then
-    interleave in time, and the cages only part what is left (head-on pairs above
-    all).  The collisions it parts are reported as YIELD.
+Yield stage (``strategy="auto"``, :mod:`.collision_zipper`)
+    Before the first iteration, the characters in conflict plan their pace and lane
+    around each other, first come first served: crossing streams zipper-merge,
+    oncoming ones pass in lanes, and walkers share the wait (a walker waits up to
+    ``max_wait``, moves up to ``max_offset`` sideways).  The cages only part what is
+    left.  The collisions it parts are reported as YIELD.
 
 Auto rule (``strategy="auto"``)
     Both are priced in metres of deviation from where the characters were at the same
@@ -44,7 +43,7 @@ from .collision_cages import RelaxParams, cage_displacement, local_cages, motion
 from .collision_delays import delay_options, warped_frames
 from .collision_detect import Collisions, CollisionError, ObstacleField, Tracks, detect_collisions
 from .collision_obstacles import push_out, too_close
-from .collision_warp import shift_conflicts, yield_delays, yield_times
+from .collision_zipper import near_pairs, zipper
 
 STRATEGIES = ("auto", "spatial", "temporal")
 #: Per-collision outcome codes in :attr:`RelaxLog.handled`.
@@ -177,17 +176,25 @@ def relax(points: np.ndarray, times: np.ndarray, offsets: np.ndarray, radius: fl
     # `events` are the collisions of the tracks as they are while `fresh`: a detection
     # is only repeated after something moved.
     events, fresh = log.found, not obstacles_only
+    walk = reference      # what pushes keep walkers moving along
     if strategy == "auto" and fresh and len(events):
-        tracks, events, record = _yield(tracks, events, radius, params, movable, active)
+        tick = None if on_iteration is None else (lambda: on_iteration(0, max_iterations))
+        tracks, events, record = _yield(tracks, events, radius, params, movable, active,
+                                        obstacles, tick)
         if len(record.events):
             log.handled.append(record)
+        # The crowd around what is left has planned its lanes: pushing neighbours
+        # along would undo them (on the crossing at r = 0.5: 12 pairs left became
+        # 201), and pushes keep walkers moving along their planned walk.
+        params = dataclasses.replace(params, reach=params.reach_after_yield)
+        walk = Tracks.build(tracks.points.copy(), tracks.times.copy(), offsets)
     for iteration in range(max_iterations):
         if on_iteration is not None:
             on_iteration(iteration, max_iterations)
         log.iterations = iteration + 1
         clear = True
         if obstacles is not None:
-            clear, runs = push_out(tracks, obstacles, params, movable, active, reference)
+            clear, runs = push_out(tracks, obstacles, params, movable, active, walk)
             log.obstacle_runs += runs
         if obstacles_only:
             events = Collisions.empty()
@@ -198,7 +205,7 @@ def relax(points: np.ndarray, times: np.ndarray, offsets: np.ndarray, radius: fl
                 break
             continue
         tracks, record = _handle(tracks, events, radius, strategy, attempts, params, obstacles,
-                                 movable, reference)
+                                 movable, reference, walk)
         fresh = False
         log.handled.append(record)
         if (record.strategy == NONE).all() and clear:
@@ -216,39 +223,45 @@ def relax(points: np.ndarray, times: np.ndarray, offsets: np.ndarray, radius: fl
 
 
 def _yield(tracks: Tracks, found: Collisions, radius: float, params: RelaxParams,
-           movable: np.ndarray | None, active: np.ndarray | None
+           movable: np.ndarray | None, active: np.ndarray | None,
+           obstacles: ObstacleField | None, on_walker: Callable[[], None] | None
            ) -> tuple[Tracks, Collisions, Handled]:
-    """The yield stage (:mod:`.collision_warp`): who waits where groups cross.
+    """The yield stage (:mod:`.collision_zipper`): pace and lanes where groups cross.
 
     Returns
     -------
     tracks : Tracks
-        With the warped times.
+        With the planned times and lanes.
     events : Collisions
         The collisions left.
     record : Handled
-        The found collisions it parted: the later of each pair waited (``slowed``,
-        its ``delay``), priced like a time warp, against a push of the two colliders
-        alone.
+        The found collisions it parted: the one further behind its timing at the
+        closest approach waited (``slowed``, by its ``delay`` there), priced like a time
+        warp, against a push of the two colliders alone.
     """
     fixed = np.zeros(tracks.n_characters, dtype=bool) if active is None else ~active
     if movable is not None:
-        # A warp moves frames in time: only characters free to move everywhere wait.
+        # A plan moves frames in time and sideways: only characters free to move
+        # everywhere take part.
         owner = np.repeat(np.arange(tracks.n_characters), np.diff(tracks.offsets))
         fixed[owner[movable < 1.0]] = True
-    conflicts = shift_conflicts(tracks, radius, params.yielding, active)
-    delay = yield_delays(conflicts, fixed, params.yielding)
-    tracks = Tracks.build(tracks.points, yield_times(tracks, delay, conflicts.z0, conflicts.z1,
-                                                     params.yielding), tracks.offsets)
+    neighbours = near_pairs(tracks, radius, params.zipper, active)
+    walkers = np.flatnonzero(np.isfinite(neighbours.z0) & ~fixed)
+    plan = zipper(tracks, radius, walkers, neighbours, params.zipper, obstacles, active, on_walker)
+    lag = Tracks.build(plan.lag[:, None].repeat(2, axis=1), plan.times, tracks.offsets)
+    tracks = Tracks.build(plan.points, plan.times, tracks.offsets)
     events = detect_collisions(tracks, radius, params.step, active)
     n = tracks.n_characters
     parted = np.flatnonzero(~np.isin(found.a * n + found.b, events.a * n + events.b))
     done = found.take(parted)
-    slowed = np.where(delay[done.a] >= delay[done.b], done.a, done.b)
+    behind_a, _ = lag.at(done.a, done.t_min)
+    behind_b, _ = lag.at(done.b, done.t_min)
+    slowed = np.where(behind_a[:, 0] >= behind_b[:, 0], done.a, done.b)
+    delay = np.maximum(behind_a[:, 0], behind_b[:, 0])
     _, _, _, _, speed, _ = motion_at(tracks, slowed, done.t_min, params.heading_window)
     record = Handled(done, np.full(len(done), YIELD), radius - done.d_min,
-                     delay[slowed] * np.maximum(speed, params.min_speed), slowed,
-                     delay[slowed], np.full((len(done), 2, 4, 2), np.nan))
+                     delay * np.maximum(speed, params.min_speed), slowed, delay,
+                     np.full((len(done), 2, 4, 2), np.nan))
     return tracks, events, record
 
 
@@ -281,7 +294,7 @@ def batches(events: Collisions, pad: float) -> np.ndarray:
 def _handle(tracks: Tracks, events: Collisions, radius: float, strategy: str,
             attempts: dict[tuple[int, int], int], params: RelaxParams,
             obstacles: ObstacleField | None, movable: np.ndarray | None,
-            reference: Tracks) -> tuple[Tracks, Handled]:
+            reference: Tracks, walk: Tracks) -> tuple[Tracks, Handled]:
     """Choose a strategy per collision and make the moves of one iteration, batch by batch.
 
     Returns
@@ -303,14 +316,14 @@ def _handle(tracks: Tracks, events: Collisions, radius: float, strategy: str,
             continue
         sub = events.take(index)
         tracks = _handle_batch(tracks, sub, index, record, radius, strategy, attempts, params,
-                               obstacles, movable, reference)
+                               obstacles, movable, reference, walk)
     return tracks, record
 
 
 def _handle_batch(tracks: Tracks, events: Collisions, index: np.ndarray, record: Handled,
                   radius: float, strategy: str, attempts: dict[tuple[int, int], int],
                   params: RelaxParams, obstacles: ObstacleField | None,
-                  movable: np.ndarray | None, reference: Tracks) -> Tracks:
+                  movable: np.ndarray | None, reference: Tracks, walk: Tracks) -> Tracks:
     """Handle one batch: fill ``record`` at ``index``, move points in place, warp times."""
     n_events = len(events)
     keys = list(zip(events.a.tolist(), events.b.tolist()))
@@ -355,7 +368,7 @@ def _handle_batch(tracks: Tracks, events: Collisions, index: np.ndarray, record:
     if len(spatial):
         chosen = np.isin(plan.cage // 2, spatial)
         moved = dataclasses.replace(plan, char=plan.char[chosen], cage=plan.cage[chosen])
-        shift, rect = cage_displacement(tracks, moved, movable, obstacles, reference,
+        shift, rect = cage_displacement(tracks, moved, movable, obstacles, walk,
                                         params.progress, params.stand_speed)
         tracks.points[...] += shift
         record.rectangles.reshape(-1, 4, 2)[2 * index[spatial, None] + np.array([0, 1])] = \

@@ -46,6 +46,10 @@ _FIELDS = (
      lambda p, v: setattr(p, "collision_max_push", v), 0.0, 100.0, 0.25, 2,
      "auto collision strategy: when pushing in space alone clears every collision with no "
      "path moved farther than this, nobody waits"),
+    ("Waiting cost (per s)", lambda p: p.collision_wait_cost,
+     lambda p, v: setattr(p, "collision_wait_cost", v), 0.01, 100.0, 0.25, 2,
+     "auto collision strategy, when walkers plan pace and lanes: the price of a second of "
+     "waiting, against 1 for a metre of side-step; higher: more side-steps, less waiting"),
     (HISTORY_STEPS, lambda p: p.history_steps, lambda p, v: setattr(p, "history_steps", int(v)),
      1, 10000, 10, 0, "Undo steps kept; the oldest go first"),
     (HISTORY_MB, lambda p: p.history_mb, lambda p, v: setattr(p, "history_mb", float(v)),

@@ -89,7 +89,7 @@ def _apply(window, op: dict) -> None:
         editor.sort_tracks(op["key"], **options)
     elif name == "avoid_collisions":
         options = {f: op[f] for f in ("radius", "max_iterations", "obstacles_only", "strategy",
-                                      "max_push") if f in op}
+                                      "max_push", "wait_cost") if f in op}
         editor.resolve_collisions(**options)
     else:
         method, fields = _EDITOR_OPS[name]
