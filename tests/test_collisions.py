@@ -451,15 +451,29 @@ def test_cancel_stops_with_everything_unchanged_and_progress_is_reported():
     with pytest.raises(Cancelled):
         avoid_collisions(scene, 0.5, progress=lambda done, total: calls.append((done, total)),
                          cancel=lambda: len(calls) >= 2)
-    # auto runs up to twice: pushing alone, then with waits (100 iterations at most).
-    assert records_equal(scene, before) and len(calls) == 2 and calls[0] == (0, 100)
-    assert all(total == 100 for _, total in calls)
-    for strategy, total in (("auto", 100), ("spatial", 50)):
+    # auto has three stages of 50 steps: pushing alone, the walkers' plans, iterations.
+    assert records_equal(scene, before) and len(calls) == 2 and calls[0] == (0, 150)
+    assert all(total == 150 for _, total in calls)
+    for strategy, total in (("auto", 150), ("spatial", 50)):
         calls.clear()
         avoid_collisions(scene, 0.5, strategy=strategy,
                          progress=lambda done, total: calls.append((done, total)))
         done = [d for d, _ in calls]
         assert calls[-1] == (total, total) and done == sorted(done)
+
+
+def test_the_walkers_plans_report_progress_and_can_be_cancelled():
+    scene = head_on_pair()
+    before = scene.copy()
+    calls = []
+    avoid_collisions(scene, 0.5, max_push=0.0, progress=lambda d, t: calls.append((d, t)))
+    planning = [d for d, _ in calls if 50 <= d < 100]
+    assert planning and planning == sorted(planning)
+    calls.clear()
+    with pytest.raises(Cancelled, match="walkers planned their pace and lanes") as info:
+        avoid_collisions(scene, 0.5, max_push=0.0, progress=lambda d, t: calls.append((d, t)),
+                         cancel=lambda: bool(calls) and calls[-1][0] >= 50)
+    assert "\n" not in str(info.value) and records_equal(scene, before)
 
 
 def test_the_result_is_one_undoable_step_bit_for_bit():

@@ -278,12 +278,16 @@ def _run(scene: Scene, radius: float, max_iterations: int, obstacles_only: bool,
     start = time.perf_counter()
     trial = None
     runs = 2 if strategy == "auto" and not obstacles_only else 1
-    total = runs * max_iterations
+    # Stages of max_iterations steps each: the push trial, the walkers' plans (auto's
+    # yield stage, often the longest), the iterations.
+    stages = 3 if runs == 2 else 1
+    total = stages * max_iterations
 
     def stage(k: int) -> Callable[[int, int], None] | None:
-        """Progress of the ``k``-th run as part of all ``runs``."""
-        return None if progress is None else (lambda done, _: progress(k * max_iterations + done,
-                                                                       total))
+        """Progress of the ``k``-th stage as part of all ``stages``."""
+        return None if progress is None else (
+            lambda done, of: progress(k * max_iterations + round(done * max_iterations / max(of, 1)),
+                                      total))
     if runs == 2:
         points, times, trial = _relax(scene, radius, max_iterations, False, "spatial", movable,
                                       active, stage(0), cancel, max_push)
@@ -291,9 +295,9 @@ def _run(scene: Scene, radius: float, max_iterations: int, obstacles_only: bool,
         log = trial
     else:
         points, times, log = _relax(scene, radius, max_iterations, obstacles_only, strategy,
-                                    movable, active, stage(runs - 1), cancel,
+                                    movable, active, stage(stages - 1), cancel,
                                     found=None if trial is None else trial.found,
-                                    wait_cost=wait_cost)
+                                    wait_cost=wait_cost, plans=stage(1) if stages == 3 else None)
     if progress is not None:
         progress(total, total)
     report = _report(scene, points, times, log, radius, strategy, obstacles_only)
@@ -310,9 +314,10 @@ def _relax(scene: Scene, radius: float, max_iterations: int, obstacles_only: boo
            movable: np.ndarray | None, active: np.ndarray | None,
            progress: Callable[[int, int], None] | None, cancel: Callable[[], bool] | None,
            max_deviation: float = np.inf, found: Collisions | None = None,
-           wait_cost: float = WAIT_COST) -> tuple[np.ndarray, np.ndarray, RelaxLog]:
+           wait_cost: float = WAIT_COST, plans: Callable[[int, int], None] | None = None
+           ) -> tuple[np.ndarray, np.ndarray, RelaxLog]:
     """:func:`~crowdcage_app.solve.collision_resolve.relax` on the scene, with the
-    progress and cancel callbacks."""
+    progress and cancel callbacks (``plans``: the progress of the walkers' plans)."""
 
     def on_iteration(done: int, total: int) -> None:
         if cancel is not None and cancel():
@@ -321,13 +326,21 @@ def _relax(scene: Scene, radius: float, max_iterations: int, obstacles_only: boo
         if progress is not None:
             progress(done, total)
 
+    def on_plan(done: int, total: int) -> None:
+        if cancel is not None and cancel():
+            raise Cancelled(f"collision avoidance cancelled while {total} walkers planned their "
+                            f"pace and lanes ({done} done); scene unchanged")
+        if plans is not None:
+            plans(done, total)
+
     field = (ObstacleField.build(scene.obstacles.points, scene.obstacles.offsets, radius)
              if len(scene.obstacles) else None)
     return relax(scene.points, scene.times, scene.offsets, radius, max_iterations,
                  obstacles=field, obstacles_only=obstacles_only, strategy=strategy,
                  movable=movable, active=active,
                  params=RelaxParams(zipper=ZipperParams(wait=wait_cost)),
-                 on_iteration=on_iteration, max_deviation=max_deviation, found=found)
+                 on_iteration=on_iteration, max_deviation=max_deviation, found=found,
+                 on_plan=on_plan)
 
 
 def _events(scene: Scene, events: Collisions) -> list[dict[str, Any]]:

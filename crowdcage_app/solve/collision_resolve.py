@@ -125,7 +125,8 @@ def relax(points: np.ndarray, times: np.ndarray, offsets: np.ndarray, radius: fl
           movable: np.ndarray | None = None, active: np.ndarray | None = None,
           params: RelaxParams = RelaxParams(),
           on_iteration: Callable[[int, int], None] | None = None,
-          max_deviation: float = np.inf, found: Collisions | None = None
+          max_deviation: float = np.inf, found: Collisions | None = None,
+          on_plan: Callable[[int, int], None] | None = None
           ) -> tuple[np.ndarray, np.ndarray, RelaxLog]:
     """Push characters apart and out of obstacles until no collision is left.
 
@@ -157,6 +158,10 @@ def relax(points: np.ndarray, times: np.ndarray, offsets: np.ndarray, radius: fl
     found : Collisions, optional
         The input's collisions at ``radius`` (``log.found`` of an earlier call on the
         same input and ``active``), not detected again.
+    on_plan : callable, optional
+        ``on_plan(done, total)`` before each walker of the yield stage plans (``done``
+        of the ``total`` in conflict; later sweeps report ``total`` again); whatever it
+        raises aborts.
 
     Returns
     -------
@@ -178,9 +183,8 @@ def relax(points: np.ndarray, times: np.ndarray, offsets: np.ndarray, radius: fl
     events, fresh = log.found, not obstacles_only
     walk = reference      # what pushes keep walkers moving along
     if strategy == "auto" and fresh and len(events):
-        tick = None if on_iteration is None else (lambda: on_iteration(0, max_iterations))
         tracks, events, record = _yield(tracks, events, radius, params, movable, active,
-                                        obstacles, tick)
+                                        obstacles, on_plan)
         if len(record.events):
             log.handled.append(record)
         # The crowd around what is left has planned its lanes: pushing neighbours
@@ -224,7 +228,7 @@ def relax(points: np.ndarray, times: np.ndarray, offsets: np.ndarray, radius: fl
 
 def _yield(tracks: Tracks, found: Collisions, radius: float, params: RelaxParams,
            movable: np.ndarray | None, active: np.ndarray | None,
-           obstacles: ObstacleField | None, on_walker: Callable[[], None] | None
+           obstacles: ObstacleField | None, on_plan: Callable[[int, int], None] | None
            ) -> tuple[Tracks, Collisions, Handled]:
     """The yield stage (:mod:`.collision_zipper`): pace and lanes where groups cross.
 
@@ -247,6 +251,13 @@ def _yield(tracks: Tracks, found: Collisions, radius: float, params: RelaxParams
         fixed[owner[movable < 1.0]] = True
     neighbours = near_pairs(tracks, radius, params.zipper, active)
     walkers = np.flatnonzero(np.isfinite(neighbours.z0) & ~fixed)
+    planned = [0]
+
+    def on_walker() -> None:
+        if on_plan is not None:
+            on_plan(min(planned[0], len(walkers)), len(walkers))
+        planned[0] += 1
+
     plan = zipper(tracks, radius, walkers, neighbours, params.zipper, obstacles, active, on_walker)
     lag = Tracks.build(plan.lag[:, None].repeat(2, axis=1), plan.times, tracks.offsets)
     tracks = Tracks.build(plan.points, plan.times, tracks.offsets)
