@@ -224,13 +224,13 @@ def test_crossing_at_half_a_metre_is_cleared_once_walkers_plan_pace_and_lanes(cr
     assert first_time_reversal(times, crossing.offsets) is None
     ratio = np.delete(np.diff(times) / np.diff(crossing.times), crossing.offsets[1:-1] - 1)
     assert ratio.min() >= 1 / 1.3 - 1e-9 and ratio.max() <= 1 / 0.4 + 1e-9   # the plan's rates
-    # Issue 14's figures (README): waits were up to 11.5 s (mean 5.3 s) and paths
-    # moved up to 3.2 m with the first-come yield stage; the target (3 s, mean 1.5 s)
-    # is not met.
-    assert report["waits"]["max_s"] <= 4.0 + 1e-9 and report["waits"]["mean_s"] < 2.5
-    assert report["deviation"]["max_m"] <= 1.7     # lanes 1.5, the cages' last pushes
+    # Issue 14's figures (README): waits were up to 11.5 s (mean 5.3 s among those
+    # who waited) and paths moved up to 3.2 m with the first-come yield stage.  Its
+    # targets: mean <= 1.5 s and paths <= 1.5 m (met), every wait <= 3 s (not met).
+    assert report["waits"]["max_s"] <= 4.0 + 1e-9 and report["waits"]["mean_waiting_s"] <= 1.5
+    assert report["deviation"]["max_m"] <= 1.5
     # Side-steps turn a heading faster than the cages' blends (0.07 rad a frame): most
-    # walkers stay under 0.2, a few reach 0.71 (side-stepping while they slow down).
+    # walkers stay under 0.2, a few reach 0.58 (side-stepping while they slow down).
     turning = turning_change(crossing, points)
     assert np.median(turning) < 0.15 and turning.max() < 0.8
     walls = shapely.union_all([shapely.Polygon(crossing.obstacles.polygon(o))

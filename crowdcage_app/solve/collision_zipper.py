@@ -60,7 +60,7 @@ class ZipperParams:
     max_wait: float = 4.0
     lane_step: float = 0.05
     lane_moves: int = 2           # lanes move up to this many levels a step (1 m/s)
-    max_offset: float = 1.5
+    max_offset: float = 1.35          # the cages' last pushes add up to about 0.15
     lead: float = 2.0
     margin: float = 0.1
     zone: float = 0.3
