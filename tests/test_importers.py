@@ -338,7 +338,10 @@ def test_detect_format_rules(tmp_path):
     assert detect_format(write(tmp_path, "c.txt", "1\t2\t3\t4\n")) == "trajnet"
     assert detect_format(write(tmp_path, "d.txt", "character,frame,time,x,y\n")) == "csv"
     assert detect_format(write(tmp_path, "e.CSV", "1 2 3 4\n")) == "csv"
-    assert set(FORMATS) == {"obsmat", "trajnet", "hermes", "csv"}
+    sqlite = tmp_path / "run.db"
+    sqlite.write_bytes(b"SQLite format 3\x00" + bytes(100))
+    assert detect_format(sqlite) == "jupedsim"
+    assert set(FORMATS) == {"obsmat", "trajnet", "hermes", "csv", "jupedsim"}
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])

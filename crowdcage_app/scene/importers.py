@@ -10,14 +10,19 @@ Formats (:data:`FORMATS`)
 ``hermes``
     Juelich HERMES, ``id frame x y z``, centimetres (divided by 100, ``z`` dropped),
     16 fps: default ``dt`` 1/16 s.
+``jupedsim``
+    A JuPedSim run's SQLite trajectory file (:mod:`.jupedsim_import`), detected by its
+    SQLite header: positions as stored, ``frame / fps`` seconds, the walkable area's
+    holes and outline as obstacles.
 ``csv``
     The export format of :mod:`.csv_export`: a header naming at least
     ``character,frame,time,x,y`` (any order), then one row per point; ``time`` is used
     as is, ``frame`` only orders a character's rows.
 
-Line ends may be LF or CRLF; empty lines are skipped.  ``auto`` detection picks csv
-for a ``.csv`` name or a first line starting with ``character``, otherwise counts the
-whitespace columns of the first non-empty line: 8 obsmat, 5 hermes, 4 trajnet.
+Line ends may be LF or CRLF; empty lines are skipped.  ``auto`` detection picks jupedsim
+for an SQLite file, csv for a ``.csv`` name or a first line starting with ``character``,
+otherwise counts the whitespace columns of the first non-empty line: 8 obsmat, 5 hermes,
+4 trajnet.
 
 Rules (each one that applies adds a line to :attr:`ImportResult.warnings`)
 --------------------------------------------------------------------------
@@ -63,11 +68,12 @@ from pathlib import Path
 import numpy as np
 
 from .csv_export import CSV_COLUMNS, MAX_LABEL
+from .jupedsim_import import is_sqlite, read_jupedsim
 from .model import Scene, SceneError, SpatialInteractions
 from .paths import interaction_coordinates, tangents
 from .validate import validate
 
-FORMATS = ("obsmat", "trajnet", "hermes", "csv")
+FORMATS = ("obsmat", "trajnet", "hermes", "csv", "jupedsim")
 DEFAULT_MAX_GAP_STEPS = 10
 DEFAULT_GROUP_MAX_DISTANCE = 3.0  # metres
 DEFAULT_GROUP_INTERVAL = 1.0  # seconds
@@ -151,6 +157,8 @@ def detect_format(path: str | os.PathLike) -> str:
     TrajectoryImportError
         The file cannot be read, is empty, or matches no format.
     """
+    if is_sqlite(Path(path)):
+        return "jupedsim"
     return _detect(str(path), Path(path), _read_text(Path(path), str(path)))
 
 
@@ -165,7 +173,7 @@ def import_trajectories(path: str | os.PathLike, format: str = "auto", dt: float
     Parameters
     ----------
     path : path-like
-    format : {"auto", "obsmat", "trajnet", "hermes", "csv"}
+    format : {"auto", "obsmat", "trajnet", "hermes", "csv", "jupedsim"}
     dt : float, optional
         Seconds per frame step; defaults per format (0.4, 0.4, 1/16).  For csv it
         only sets ``fps`` (default: the median time step in the file).
@@ -204,6 +212,8 @@ def import_trajectories(path: str | os.PathLike, format: str = "auto", dt: float
     if not (np.isfinite(group_interval) and group_interval >= 0):
         raise TrajectoryImportError(f"group_interval must be a finite number >= 0, "
                                     f"got {group_interval!r}")
+    if format == "jupedsim" or (format == "auto" and is_sqlite(source)):
+        return _import_jupedsim(source, groups)
     text = _read_text(source, label)
     fmt = _detect(label, source, text) if format == "auto" else format
     warnings: list[str] = []
@@ -223,6 +233,17 @@ def import_trajectories(path: str | os.PathLike, format: str = "auto", dt: float
                       "frame_step": int(frame_step),
                       "groups": groups_path.name if groups_path is not None else None,
                       "import_warnings": list(warnings)}
+    return ImportResult(validate(scene), warnings)
+
+
+def _import_jupedsim(source: Path, groups: str | os.PathLike | None) -> ImportResult:
+    """A JuPedSim run (:mod:`.jupedsim_import`), validated, with the usual metadata."""
+    if groups is not None:
+        raise TrajectoryImportError(f"{source}: a JuPedSim run takes no groups file")
+    scene, warnings = read_jupedsim(source)
+    scene.metadata = {"source": source.name, "format": "jupedsim",
+                      "dt": 1.0 / scene.metadata["fps"], "frame_step": 1, "groups": None,
+                      "walkable": scene.metadata["walkable"], "import_warnings": list(warnings)}
     return ImportResult(validate(scene), warnings)
 
 
