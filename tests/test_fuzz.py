@@ -225,6 +225,23 @@ def test_mutated_trajectories(worker, seeds, tmp_path, data):
     check(worker.run(argv), argv)
 
 
+@pytest.fixture(scope="module")
+def jupedsim_run(tmp_path_factory):
+    """A small JuPedSim run (the fixture of tests/test_jupedsim_import.py), as bytes."""
+    pytest.importorskip("jupedsim")
+    from test_jupedsim_import import run as make_run
+
+    return make_run.__wrapped__(tmp_path_factory).read_bytes()
+
+
+@FUZZ
+@given(data=st.data())
+def test_mutated_jupedsim_runs(worker, jupedsim_run, tmp_path, data):
+    path = _case(tmp_path, ".sqlite", data.draw(byte_mutation(jupedsim_run)))
+    argv = ["import", str(path), "-o", str(tmp_path / "out.crowd")]
+    check(worker.run(argv), argv)
+
+
 def _text_case_argv(kind: str, path: Path, seeds: dict, out: Path) -> list[str]:
     """The command a mutated BVH (as an imported crowd's clip) or script is run with."""
     if kind == "bvh":

@@ -68,6 +68,16 @@ def test_a_file_that_is_not_a_run_gets_one_line(tmp_path):
     con.close()
     with pytest.raises(SceneError, match="no table 'metadata': not a JuPedSim trajectory file"):
         import_trajectories(broken)
+    broken = tmp_path / "broken.sqlite"
+    con = sqlite3.connect(broken)
+    con.execute("create table metadata (key, value)")
+    con.execute("insert into metadata values ('fps', '10')")
+    con.execute("create table trajectory_data (frame, id, pos_x, pos_y, ori_x, ori_y)")
+    con.execute("insert into trajectory_data values (0, NULL, 1.0, x'00ff', 0, 0)")
+    con.commit()
+    con.close()
+    with pytest.raises(SceneError, match="trajectory_data holds a value that is not a number"):
+        import_trajectories(broken)
     text = tmp_path / "run.txt"
     text.write_text("not sqlite\n")
     with pytest.raises(SceneError, match="not an SQLite file"):

@@ -63,13 +63,18 @@ def read_jupedsim(path: str | Path) -> tuple[Scene, list[str]]:
     try:
         con = sqlite3.connect(f"file:{Path(path).resolve()}?mode=ro", uri=True)
     except sqlite3.Error as exc:
-        raise JuPedSimError(f"cannot open {label}: {exc}") from None
+        raise JuPedSimError(f"cannot open {label}: {_plain(exc)}") from None
     try:
         return _read(con, label)
-    except sqlite3.Error as exc:
-        raise JuPedSimError(f"{label}: not a JuPedSim trajectory file ({exc})") from None
+    except (sqlite3.Error, UnicodeError) as exc:   # a broken file's text may not decode
+        raise JuPedSimError(f"{label}: not a JuPedSim trajectory file ({_plain(exc)})") from None
     finally:
         con.close()
+
+
+def _plain(exc: Exception) -> str:
+    """An SQLite message in one printable line: a broken file's bytes may be quoted in it."""
+    return ascii(str(exc))[1:-1][:120]
 
 
 def _read(con: sqlite3.Connection, label: str) -> tuple[Scene, list[str]]:
@@ -93,9 +98,13 @@ def _read(con: sqlite3.Connection, label: str) -> tuple[Scene, list[str]]:
                             f"allowed")
     rows = con.execute("select id, frame, pos_x, pos_y from trajectory_data order by id, frame")
     data = np.array(rows.fetchall(), dtype=object)
-    ids = np.array(data[:, 0].tolist(), dtype=np.int64)
-    frames = np.array(data[:, 1].tolist(), dtype=np.int64)
-    points = np.array(data[:, 2:].tolist(), dtype=np.float64)
+    try:
+        ids = np.array(data[:, 0].tolist(), dtype=np.int64)
+        frames = np.array(data[:, 1].tolist(), dtype=np.int64)
+        points = np.array(data[:, 2:].tolist(), dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        raise JuPedSimError(f"{label}: trajectory_data holds a value that is not a number "
+                            f"(id and frame must be integers, pos_x and pos_y numbers)") from None
     if not np.isfinite(points).all() or (np.abs(points) > COORDINATE_LIMIT).any():
         r = int(np.flatnonzero(~(np.abs(points) <= COORDINATE_LIMIT).all(axis=1))[0])
         raise JuPedSimError(f"{label}: agent {ids[r]} frame {frames[r]} is at "
