@@ -60,24 +60,36 @@ def test_a_run_imports_with_jupedsims_own_rows_exactly(run, tmp_path, capsys):
     assert np.array_equal(load_scene(out).points, scene.points)
 
 
-def test_a_file_that_is_not_a_run_gets_one_line(tmp_path):
-    broken = tmp_path / "other.sqlite"
-    con = sqlite3.connect(broken)
-    con.execute("create table something (x)")
+def sqlite_file(path, *statements):
+    con = sqlite3.connect(path)
+    for statement in statements:
+        con.execute(statement)
     con.commit()
     con.close()
-    with pytest.raises(SceneError, match="no table 'metadata': not a JuPedSim trajectory file"):
+    return path
+
+
+RUN_TABLES = ("create table metadata (key, value)", "insert into metadata values ('fps', '10')",
+              "create table trajectory_data (frame, id, pos_x, pos_y, ori_x, ori_y)")
+
+
+@pytest.mark.parametrize("statements, message", [
+    (("create table something (x)",), "no table 'metadata': not a JuPedSim trajectory file"),
+    (RUN_TABLES + ("insert into trajectory_data values (0, NULL, 1.0, x'00ff', 0, 0)",),
+     "trajectory_data holds a value that is not a number"),
+    (RUN_TABLES + ("insert into trajectory_data values (0, 1, 1e300, 0, 0, 0)",),
+     r"outside \+-1e\+06 m"),
+    (RUN_TABLES + ("insert into trajectory_data values (3, 1, 0, 0, 0, 0)",
+                   "insert into trajectory_data values (3, 1, 1, 0, 0, 0)"), "does not increase"),
+])
+def test_a_file_that_is_not_a_good_run_gets_one_line(tmp_path, statements, message):
+    broken = sqlite_file(tmp_path / "broken.sqlite", *statements)
+    with pytest.raises(SceneError, match=message) as info:
         import_trajectories(broken)
-    broken = tmp_path / "broken.sqlite"
-    con = sqlite3.connect(broken)
-    con.execute("create table metadata (key, value)")
-    con.execute("insert into metadata values ('fps', '10')")
-    con.execute("create table trajectory_data (frame, id, pos_x, pos_y, ori_x, ori_y)")
-    con.execute("insert into trajectory_data values (0, NULL, 1.0, x'00ff', 0, 0)")
-    con.commit()
-    con.close()
-    with pytest.raises(SceneError, match="trajectory_data holds a value that is not a number"):
-        import_trajectories(broken)
+    assert "\n" not in str(info.value)
+
+
+def test_a_text_file_is_not_a_run(tmp_path):
     text = tmp_path / "run.txt"
     text.write_text("not sqlite\n")
     with pytest.raises(SceneError, match="not an SQLite file"):

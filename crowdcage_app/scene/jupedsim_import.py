@@ -19,7 +19,6 @@ from pathlib import Path
 import numpy as np
 import shapely
 
-from .limits import COORDINATE_LIMIT, TIME_LIMIT
 from .model import Obstacles, Scene, SceneError
 
 #: The first bytes of every SQLite 3 file.
@@ -49,7 +48,8 @@ def read_jupedsim(path: str | Path) -> tuple[Scene, list[str]]:
     Returns
     -------
     scene : Scene
-        Not validated yet; ``metadata`` holds ``fps`` and the ``walkable`` WKT.
+        Not validated yet (positions, times): validate it; ``metadata`` holds ``fps``
+        and the ``walkable`` WKT.
     notes : list of str
         What the reader assumed.
 
@@ -105,18 +105,10 @@ def _read(con: sqlite3.Connection, label: str) -> tuple[Scene, list[str]]:
     except (TypeError, ValueError, OverflowError):
         raise JuPedSimError(f"{label}: trajectory_data holds a value that is not a number "
                             f"(id and frame must be integers, pos_x and pos_y numbers)") from None
-    if not np.isfinite(points).all() or (np.abs(points) > COORDINATE_LIMIT).any():
-        r = int(np.flatnonzero(~(np.abs(points) <= COORDINATE_LIMIT).all(axis=1))[0])
-        raise JuPedSimError(f"{label}: agent {ids[r]} frame {frames[r]} is at "
-                            f"{points[r].tolist()}, outside +-{COORDINATE_LIMIT:g} m")
-    same = ids[1:] == ids[:-1]
-    if (same & (frames[1:] <= frames[:-1])).any():
-        r = int(np.flatnonzero(same & (frames[1:] <= frames[:-1]))[0])
-        raise JuPedSimError(f"{label}: agent {ids[r]} has frame {frames[r + 1]} twice")
+    # Positions and times in range, and times increasing (no frame twice), are the
+    # scene's rules: the importer validates the scene, naming agent and frame.
     times = frames / fps
-    if (np.abs(times) > TIME_LIMIT).any():
-        raise JuPedSimError(f"{label}: frames beyond {TIME_LIMIT:g} s at {fps:g} fps")
-    starts = np.flatnonzero(np.r_[True, ~same])
+    starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
     offsets = np.append(starts, len(ids)).astype(np.int64)
     walkable, obstacles, notes = _geometry(con, label)
     n = len(starts)
