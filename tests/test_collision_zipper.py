@@ -135,3 +135,14 @@ def test_the_price_of_waiting_decides_between_waiting_and_stepping_aside(wait, w
     later = scene.frames(1)
     assert (plan.lag[later].max() > 0.2) == waits
     assert (np.abs(plan.lane[later]).max() > 0.2) == steps_aside
+
+
+def test_a_crowd_where_everyone_meets_everyone_is_not_planned():
+    scene = make_scene([straight((-8.0, 0.0), (1.3, 0.0), 14.0),
+                        straight((0.0, -8.26), (0.0, 1.3), 14.0)], fps=30.0)
+    tracks = Tracks.build(scene.points, scene.times, scene.offsets)
+    neighbours = near_pairs(tracks, 0.5, PARAMS)
+    walkers = np.array([0, 1])
+    assert zipper(tracks, 0.5, walkers, neighbours, PARAMS, before=1) is not None
+    assert zipper(tracks, 0.5, walkers, neighbours, PARAMS,
+                  before=int(PARAMS.crowded * 2) + 1) is None

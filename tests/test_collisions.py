@@ -7,7 +7,7 @@ import shapely
 
 from crowdcage_app.edit.collision_edit import (Cancelled, CollisionError,
                                                avoid_collisions, bench_collisions,
-                                               resolve_cage_overlap)
+                                               resolve_cage_overlap, summary)
 from crowdcage_app.edit.commands import ReplacePaths
 from crowdcage_app.edit.history import History
 from crowdcage_app.edit.session import EditSession
@@ -523,3 +523,16 @@ def test_the_session_resolves_an_overlap_in_one_step_and_keeps_or_merges_the_cag
                                    atol=1e-9)
     assert session.history.labels() == ["resolve overlap"] and session.undo()
     assert records_equal(session.scene, before)
+
+
+def test_a_crowd_too_dense_to_plan_is_left_to_the_cages_in_bounded_time():
+    """Hopping at r = 1.3 m (a fuzz case): the first sweep of plans leaves more
+    collisions than half the input's, so auto gives the plans up (it took 63 s and left
+    444 pairs planning on)."""
+    scene = load_scene(SAMPLE_SCENES / "hopping.crowd")
+    before = scene.copy()
+    _, _, report = avoid_collisions(scene, 1.3, max_iterations=1)
+    assert report["auto"]["chosen"] == "wait" and report["auto"]["planned"] is False
+    assert report["strategy_counts"]["yield"] == 0
+    assert summary(report).endswith("; too dense to plan walker by walker")
+    assert records_equal(scene, before)

@@ -183,6 +183,8 @@ def summary(report: dict[str, Any]) -> str:
     elif report.get("auto", {}).get("chosen") == "push":
         parts.append(f"nobody waits (pushing alone stayed within "
                      f"{report['auto']['max_push_m']:.1f} m)")
+    if report.get("auto", {}).get("planned") is False:
+        parts.append("too dense to plan walker by walker")
     return "; ".join(parts)
 
 
@@ -306,6 +308,9 @@ def _run(scene: Scene, radius: float, max_iterations: int, obstacles_only: bool,
                           "wait_cost": wait_cost,
                           "push_trial": {"iterations": trial.iterations,
                                          "abandoned": trial.abandoned}}
+        if log is not trial:
+            # False: the crowd was too dense to plan walker by walker; the cages did it all.
+            report["auto"]["planned"] = log.planned
     report["wall_ms"] = (time.perf_counter() - start) * 1e3
     return points, times, report
 

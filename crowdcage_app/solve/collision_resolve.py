@@ -107,6 +107,9 @@ class RelaxLog:
         Points still closer than the clearance to an obstacle.
     abandoned : bool
         A point moved farther than ``max_deviation``: stopped there.
+    planned : bool or None
+        Whether the yield stage kept the walkers' plans (False: it gave up on a crowd
+        too dense to plan; None: it did not run).
     """
 
     found: Collisions
@@ -117,6 +120,7 @@ class RelaxLog:
     obstacle_runs: int = 0
     obstacle_left: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     abandoned: bool = False
+    planned: bool | None = None
 
 
 def relax(points: np.ndarray, times: np.ndarray, offsets: np.ndarray, radius: float,
@@ -183,15 +187,17 @@ def relax(points: np.ndarray, times: np.ndarray, offsets: np.ndarray, radius: fl
     events, fresh = log.found, not obstacles_only
     walk = reference      # what pushes keep walkers moving along
     if strategy == "auto" and fresh and len(events):
-        tracks, events, record = _yield(tracks, events, radius, params, movable, active,
-                                        obstacles, on_plan)
-        if len(record.events):
-            log.handled.append(record)
-        # The crowd around what is left has planned its lanes: pushing neighbours
-        # along would undo them (on the crossing at r = 0.5: 12 pairs left became
-        # 201), and pushes keep walkers moving along their planned walk.
-        params = dataclasses.replace(params, reach=params.reach_after_yield)
-        walk = Tracks.build(tracks.points.copy(), tracks.times.copy(), offsets)
+        planned = _yield(tracks, events, radius, params, movable, active, obstacles, on_plan)
+        log.planned = planned is not None
+        if planned is not None:
+            tracks, events, record = planned
+            if len(record.events):
+                log.handled.append(record)
+            # The crowd around what is left has planned its lanes: pushing neighbours
+            # along would undo them (on the crossing at r = 0.5: 12 pairs left became
+            # 201), and pushes keep walkers moving along their planned walk.
+            params = dataclasses.replace(params, reach=params.reach_after_yield)
+            walk = Tracks.build(tracks.points.copy(), tracks.times.copy(), offsets)
     for iteration in range(max_iterations):
         if on_iteration is not None:
             on_iteration(iteration, max_iterations)
@@ -229,7 +235,7 @@ def relax(points: np.ndarray, times: np.ndarray, offsets: np.ndarray, radius: fl
 def _yield(tracks: Tracks, found: Collisions, radius: float, params: RelaxParams,
            movable: np.ndarray | None, active: np.ndarray | None,
            obstacles: ObstacleField | None, on_plan: Callable[[int, int], None] | None
-           ) -> tuple[Tracks, Collisions, Handled]:
+           ) -> tuple[Tracks, Collisions, Handled] | None:
     """The yield stage (:mod:`.collision_zipper`): pace and lanes where groups cross.
 
     Returns
@@ -238,6 +244,9 @@ def _yield(tracks: Tracks, found: Collisions, radius: float, params: RelaxParams
         With the planned times and lanes.
     events : Collisions
         The collisions left.
+    None
+        When the walkers gave up planning (:func:`~.collision_zipper.zipper`,
+        ``before``): nothing changed.
     record : Handled
         The found collisions it parted: the one further behind its timing at the
         closest approach waited (``slowed``, by its ``delay`` there), priced like a time
@@ -251,14 +260,10 @@ def _yield(tracks: Tracks, found: Collisions, radius: float, params: RelaxParams
         fixed[owner[movable < 1.0]] = True
     neighbours = near_pairs(tracks, radius, params.zipper, active)
     walkers = np.flatnonzero(np.isfinite(neighbours.z0) & ~fixed)
-    planned = [0]
-
-    def on_walker() -> None:
-        if on_plan is not None:
-            on_plan(min(planned[0], len(walkers)), len(walkers))
-        planned[0] += 1
-
-    plan = zipper(tracks, radius, walkers, neighbours, params.zipper, obstacles, active, on_walker)
+    plan = zipper(tracks, radius, walkers, neighbours, params.zipper, obstacles, active, on_plan,
+                  before=len(found))
+    if plan is None:
+        return None
     lag = Tracks.build(plan.lag[:, None].repeat(2, axis=1), plan.times, tracks.offsets)
     tracks = Tracks.build(plan.points, plan.times, tracks.offsets)
     events = detect_collisions(tracks, radius, params.step, active)

@@ -12,8 +12,9 @@ Prioritised planning (:func:`zipper`)
     first come first served: in the order they reach their first conflict.  Each plans
     against the plans of those before it and the input motion of everyone else, so a
     walker that reaches the crossing before the back of the other stream goes first
-    and the back waits for it: the streams interleave.  Then, for up to ``sweeps - 1``
-    more sweeps, whoever still collides plans again, against everyone's plans.
+    and the back waits for it: the streams interleave.  Then, for up to
+    ``sweeps + last_sweeps - 1`` more sweeps, whoever still collides plans again,
+    against everyone's plans.
 
 Path-velocity decomposition (Kant and Zucker 1986)
     A walker keeps its input path and plans, over its window (``lead`` before its first
@@ -25,11 +26,14 @@ Path-velocity decomposition (Kant and Zucker 1986)
       (input seconds per second: its frame intervals become ``1 / rate`` times the
       old ones) and changing rate one level a step; oncoming walkers do not count in
       the first round, they are passed in lanes;
-    - then its *lane*: an offset along the path's left normal, up to ``max_offset``
-      metres in levels of ``lane_step``, moving up to ``lane_moves`` levels a step and
-      changing that speed one level a step, back on its path at the end;
+    - then its *lane*: an offset across its heading (over ``heading`` seconds), up to
+      ``max_offset`` metres in levels of ``lane_step``, moving up to ``lane_moves``
+      levels a step but at most ``lateral`` times as fast as forward (twice that in the
+      ``last_sweeps``), changing that speed one level a step, back on its path at the
+      end, and smoothed over ``smooth`` seconds;
 
-    ``rounds`` times.  The cost, the one ``strategy="auto"`` minimises when pushing
+    ``rounds`` times; and once the other way round (lanes on time, then pace), keeping
+    the cheaper plan.  The cost, the one ``strategy="auto"`` minimises when pushing
     alone is not enough: ``hit`` per metre of clearance missed below ``r (1 +
     margin)`` (against those planned and the obstacles) per step, plus ``wait`` per
     second of lag per second, plus ``offset`` per metre of lane offset per second
@@ -74,6 +78,8 @@ class ZipperParams:
     rounds: int = 1
     sweeps: int = 5
     last_sweeps: int = 2
+    give_up: float = 0.5          # no plan when the first sweep leaves more of the collisions
+    crowded: float = 10.0         # ... or when there are more collisions per walker than this
     heading: float = 0.5          # lanes are offsets across the heading over t +- this
     smooth: float = 0.3
     lateral: float = 0.5          # sideways speed at most this times the forward speed
@@ -332,7 +338,8 @@ def best_path(cost: np.ndarray, moves: np.ndarray, change: float, start: int,
 def zipper(tracks: Tracks, radius: float, walkers: np.ndarray, neighbours: Neighbours,
            params: ZipperParams = ZipperParams(), obstacles: ObstacleField | None = None,
            active: np.ndarray | None = None,
-           on_walker: Callable[[], None] | None = None) -> Schedule:
+           on_walker: Callable[[int, int], None] | None = None,
+           before: int | None = None) -> Schedule | None:
     """Plan the pace and lane of ``walkers``, first come first served (module docstring).
 
     Parameters
@@ -350,27 +357,37 @@ def zipper(tracks: Tracks, radius: float, walkers: np.ndarray, neighbours: Neigh
     active : (N,) bool, optional
         Only collisions between these characters are looked for between sweeps.
     on_walker : callable, optional
-        Called before each walker plans; whatever it raises aborts.
+        ``on_walker(done, total)`` before each walker plans (``done`` of the ``total``
+        walkers; later sweeps report ``total`` again); whatever it raises aborts.
+    before : int, optional
+        How many collisions the input has (at a detection step of 1 s).  When there
+        are more than ``crowded`` per walker, or the first sweep leaves more than
+        ``give_up`` times as many, the crowd is too dense to plan walker by walker
+        (everyone meets everyone): no plan, and no more work.
 
     Returns
     -------
-    Schedule
+    Schedule or None
+        None when it gave up.
     """
-    plan = _Planner(tracks, radius, params, obstacles)
+    if before is not None and before > params.crowded * len(walkers):
+        return None
+    plan = _Planner(tracks, radius, params, obstacles, walkers)
     order = walkers[np.argsort(neighbours.order[walkers], kind="stable")]
-    plan.planned[:] = True
-    plan.planned[walkers] = False
-    queue = order
+    queue, done = order, 0
     for sweep in range(params.sweeps + params.last_sweeps):
         # The last sweeps let whoever still collides side-step as fast as it must.
         plan.lateral = params.lateral if sweep < params.sweeps else 2.0 * params.lateral
         for c in queue:
             if on_walker is not None:
-                on_walker()
+                on_walker(min(done, len(walkers)), len(walkers))
             plan.walker(int(c), neighbours)
+            done += 1
         if sweep + 1 < params.sweeps + params.last_sweeps:
             left = detect_collisions(Tracks.build(plan.points, plan.times, tracks.offsets),
                                      radius, 1.0, active)
+            if sweep == 0 and before is not None and len(left) > params.give_up * before:
+                return None
             # Later sweeps replan whoever still collides, against everyone's plans.
             queue = order[np.isin(order, np.r_[left.a, left.b])]
             if len(queue) == 0:
@@ -382,7 +399,7 @@ class _Planner:
     """The plans made so far, and one walker's planning against them."""
 
     def __init__(self, tracks: Tracks, radius: float, params: ZipperParams,
-                 obstacles: ObstacleField | None):
+                 obstacles: ObstacleField | None, walkers: np.ndarray):
         self.tracks, self.radius, self.params, self.obstacles = tracks, radius, params, obstacles
         rates = np.asarray(params.rates, dtype=np.float64)
         self.catch_up = rates.max() - 1.0
@@ -398,7 +415,9 @@ class _Planner:
                                     tracks.offsets)
         self.points, self.times = tracks.points.copy(), tracks.times.copy()
         self.lane = np.zeros(len(self.times))
-        self.planned = np.zeros(tracks.n_characters, dtype=bool)
+        # Everyone else keeps the input motion: "planned" from the start.
+        self.planned = np.ones(tracks.n_characters, dtype=bool)
+        self.planned[walkers] = False
         self.lateral = params.lateral
         # Lane speeds change over `smooth` seconds: two moving averages of `width` steps.
         self.width = max(1, int(round(params.smooth / params.step)))
@@ -518,7 +537,7 @@ class _Planner:
         new[inside] = np.interp(own[inside], walked, real)
         self.times[lo:hi] = new
         side = np.zeros(hi - lo)
-        # C1 between the steps (piecewise linear would turn the heading at each step).
+        # C2 between the steps (piecewise linear would turn the heading at each step).
         lane = CubicSpline(walked[:len(clock)], offset, extrapolate=False)(own[inside])
         # Spline round-off (1e-15) is no lane change: frames off the lanes stay exact.
         side[inside] = np.where(np.abs(lane) > 1e-9, np.nan_to_num(lane), 0.0)
