@@ -1,4 +1,5 @@
-"""The ``crowdcage`` command: the editor, plus ``import``, ``info`` and ``export``.
+"""The ``crowdcage`` command: the editor, plus ``import``, ``info``, ``edit``, ``export``,
+``simulate`` and ``analyze``.
 
 ``crowdcage [SCENE]`` opens the editor (the bundled ``march`` scene by default); the
 sub-commands work headless over the same core.  Bad input ends the command with one
@@ -18,7 +19,7 @@ from typing import Sequence
 from . import __version__
 from .scene.model import SceneError
 
-COMMANDS = ("import", "info", "edit", "export")
+COMMANDS = ("import", "info", "edit", "export", "simulate", "analyze")
 DEFAULT_SCENE = Path(__file__).resolve().parent.parent / "sample_scenes" / "march.crowd"
 
 
@@ -81,6 +82,11 @@ def _build_parser() -> argparse.ArgumentParser:
                    help="output format: csv paths, bvh (one file per character into the "
                         "folder OUTPUT) or usd (a .usda/.usdc stage)")
     p.add_argument("-o", "--output", type=Path, required=True)
+    from .analysis.command import add_analyze_parser
+    from .simulate.command import add_simulate_parser
+
+    add_simulate_parser(sub)
+    add_analyze_parser(sub)
     return parser
 
 
@@ -252,7 +258,21 @@ def _open_editor(args: argparse.Namespace) -> int:
     return run_editor(scene, screenshot=args.screenshot, script=args.script)
 
 
-_HANDLERS = {"import": _cmd_import, "info": _cmd_info, "edit": _cmd_edit, "export": _cmd_export}
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from .simulate.command import run_simulate
+
+    _check_output(args.output, args.scenario)
+    return run_simulate(args)
+
+
+def _cmd_analyze(args: argparse.Namespace) -> int:
+    from .analysis.command import run_analyze
+
+    return run_analyze(args)
+
+
+_HANDLERS = {"import": _cmd_import, "info": _cmd_info, "edit": _cmd_edit, "export": _cmd_export,
+             "simulate": _cmd_simulate, "analyze": _cmd_analyze}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

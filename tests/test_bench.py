@@ -22,7 +22,8 @@ TIMES = ("build_ms", "save_ms", "load_ms", "floor_ms", "floor_t_ms", "floor_t32_
 def report():
     """One JSON run of rows a and b, as the command prints it."""
     def run():
-        return cli.main(["--json", "--rows", "a,b", "--repeat", "2", "--collision-radius", "0"])
+        return cli.main(["--json", "--rows", "a,b", "--repeat", "2", "--collision-radius", "0",
+                         "--simulation", "none"])
     return run
 
 
@@ -79,7 +80,9 @@ def test_plain_text_prints_a_table_and_target_lines(capsys, monkeypatch):
 @pytest.mark.parametrize("argv, message", [
     (["--rows", "a,x"], "unknown row 'x'"),
     (["--rows", ","], "no row"),
-    (["--rows", "none", "--collision-radius", "0"], "nothing to measure"),
+    (["--rows", "none", "--collision-radius", "0", "--simulation", "none"],
+     "nothing to measure"),
+    (["--rows", "none", "--simulation", "missing.json"], "--simulation: cannot read scenario"),
     (["--repeat", "0"], "--repeat must be >= 1"),
     (["--repeat", "two"], "invalid int value"),
     (["--frobnicate"], "unrecognized arguments"),
@@ -130,7 +133,8 @@ def test_bench_scene_ties_neighbours_that_walk_side_by_side():
 
 
 def test_collision_figure_on_the_crossing(capsys):
-    assert cli.main(["--json", "--rows", "none", "--repeat", "3", "--collision-radius", "0.3"]) == 0
+    assert cli.main(["--json", "--rows", "none", "--repeat", "3", "--collision-radius", "0.3",
+                     "--simulation", "none"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert data["rows"] == []
     figures = data["collisions"]
@@ -153,3 +157,18 @@ def test_a_long_session_reports_memory_and_what_the_history_holds(capsys):
     assert data["targets"] == []                  # the target is on row d, 1,000 gestures
     target = session_target({**figures, "row": "d", "growth_mb": 2000.0})
     assert not target["met"] and target["limit"] == 1536.0
+
+
+def test_simulation_figure_counts_agent_seconds_per_second(tmp_path, capsys):
+    scenario = {"walkable": [[0, 0], [12, 0], [12, 4], [0, 4]],
+                "groups": [{"count": 6, "area": [[1, 1], [3, 1], [3, 3], [1, 3]],
+                            "exit": [[11, 0], [12, 0], [12, 4], [11, 4]]}], "seconds": 20}
+    path = tmp_path / "small.json"
+    path.write_text(json.dumps(scenario))
+    assert cli.main(["--json", "--rows", "none", "--collision-radius", "0", "--repeat", "2",
+                     "--simulation", str(path)]) == 0
+    figures = json.loads(capsys.readouterr().out)["simulation"]
+    assert figures["agents"] == 6 and len(figures["simulation_runs_s"]) == 2
+    assert 5 < figures["simulated_s"] < 20      # about 9 m at 1.34 m/s
+    walked = figures["agent_seconds_per_s"] * figures["simulation_s"]
+    assert 6 * 5 < walked <= 6 * figures["simulated_s"]

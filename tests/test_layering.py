@@ -8,7 +8,7 @@ from pathlib import Path
 import crowdcage_app
 
 PACKAGE = Path(crowdcage_app.__file__).parent
-HEADLESS = ("scene", "geometry", "solve", "motion", "edit", "bench")
+HEADLESS = ("scene", "geometry", "solve", "motion", "edit", "bench", "simulate", "analysis")
 QT = ("PySide6", "pyqtgraph", "shiboken6")
 
 

@@ -12,6 +12,10 @@ After the table, one line per performance target (DESIGN.md, issue 4): met or
 missed, with the ratio of the figure to its limit.  ``--json`` prints one JSON
 object, ``{"repeat": N, "rows": [...], "targets": [...]}``, and nothing else.
 
+Then the simulation figure: the bundled corridor scenario walked by JuPedSim, as
+agent-seconds simulated per second (``--simulation SCENARIO`` for another,
+``--simulation none`` to skip it).
+
 ``--gui`` runs the GUI benchmark instead (``crowdcage_app.ui.bench_gui``, offscreen
 Qt; loaded only then, so this module never imports Qt) and prints its figures.
 ``--session N`` plays a long editing session of N drags + releases on each row
@@ -32,6 +36,7 @@ from ..scene.samples import TABLE2
 from .rows import bench_row
 
 SAMPLE_SCENES = Path(__file__).resolve().parents[2] / "sample_scenes"
+SCENARIOS = SAMPLE_SCENES / "scenarios"
 DEFAULT_ROWS = ("a", "b", "c", "d")
 DEFAULT_REPEAT = 20
 #: Most runs of the collision figure (at r = 0.5 each takes tens of seconds: the
@@ -183,6 +188,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--collision-radius", type=float, default=0.5, metavar="R",
                         help="radius of the collision figure on sample_scenes/crossing.crowd "
                              "(default 0.5 m; 0 skips it)")
+    parser.add_argument("--simulation", default=str(SCENARIOS / "corridor.json"),
+                        metavar="SCENARIO",
+                        help="scenario of the simulation figure (default: the bundled "
+                             "corridor; 'none' skips it)")
     parser.add_argument("--gui", action="store_true",
                         help="run the GUI benchmark (offscreen Qt) instead of the rows")
     parser.add_argument("--session", type=int, default=None, metavar="N",
@@ -194,8 +203,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     unknown = [r for r in rows if r not in TABLE2]
     if not rows and args.rows.strip() != "none":
         parser.error("--rows: no row given (use 'none' for the collision figure alone)")
-    if not rows and args.collision_radius <= 0 and not args.gui:
-        parser.error("--rows none with --collision-radius 0: nothing to measure")
+    simulate = args.simulation.strip() != "none"
+    if not rows and args.collision_radius <= 0 and not simulate and not args.gui:
+        parser.error("--rows none with --collision-radius 0 and --simulation none: "
+                     "nothing to measure")
+    if simulate and not args.gui and args.session is None:
+        from ..scene.model import SceneError
+        from ..simulate.scenario import load_scenario
+
+        try:
+            load_scenario(args.simulation)
+        except SceneError as exc:
+            parser.error(f"--simulation: {exc}")
     if unknown:
         parser.error(f"unknown row {unknown[0]!r} (rows are {','.join(TABLE2)})")
     if args.repeat is not None and args.repeat < 1:
@@ -217,9 +236,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.collision_radius > 0:
         collisions = _collisions(args.collision_radius, repeat)
         checks.append(collisions.pop("target"))
+    simulation = None
+    if simulate:
+        from .simulation import bench_simulation
+
+        simulation = bench_simulation(args.simulation, repeat)
     if args.json:
         print(json.dumps({"repeat": repeat, "rows": results, "collisions": collisions,
-                          "targets": checks}, indent=1))
+                          "simulation": simulation, "targets": checks}, indent=1))
         return 0
     if results:
         print(_table(results))
@@ -228,6 +252,11 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"{collisions['collision_ms']:.0f} ms, pairs closer than r "
               f"{collisions['pairs_closer_than_r_before']} -> "
               f"{collisions['pairs_closer_than_r_after']}")
+    if simulation is not None:
+        print(f"simulation of {Path(simulation['scenario']).name} ({simulation['model']}): "
+              f"{simulation['agents']} agents, {simulation['simulated_s']:.1f} s in "
+              f"{simulation['simulation_s']:.2f} s: "
+              f"{simulation['agent_seconds_per_s']:.0f} agent-seconds per second")
     for t in checks:
         print(_target_line(t))
     if not checks:
