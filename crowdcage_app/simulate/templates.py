@@ -6,3 +6,5 @@ from pathlib import Path
 FOLDER = Path(__file__).resolve().parent.parent.parent / "sample_scenes" / "scenarios"
 #: The bundled scenario files, by name.
 BUNDLED = sorted(FOLDER.glob("*.json"))
+#: The one the editor's form starts from.
+DEFAULT = FOLDER / "corridor.json"

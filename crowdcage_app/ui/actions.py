@@ -57,11 +57,14 @@ MENUS = ("&File", "&Edit", "&Tools", "&Cage", "T&racks", "&View")
 
 ACTIONS: tuple[ActionSpec, ...] = (
     ActionSpec("new", "&New", "&File", (_Std.New,), "Start an empty scene"),
+    ActionSpec("new_simulation", "New from Si&mulation...", "&File", ("Ctrl+Shift+N",),
+               "Simulate a crowd with JuPedSim from a scenario (walkable area, groups, exits)"),
     ActionSpec("open", "&Open...", "&File", (_Std.Open,), "Open a .crowd scene"),
     ActionSpec("save", "&Save", "&File", (_Std.Save,), "Save the scene"),
     ActionSpec("save_as", "Save &As...", "&File", ("Ctrl+Shift+S",), "Save under a new name"),
     ActionSpec("import", "&Import Trajectories...", "&File", ("Ctrl+I",),
-               "Read pedestrian trajectories (obsmat, trajnet, hermes, csv)", separator=True),
+               "Read pedestrian trajectories (obsmat, trajnet, hermes, csv, JuPedSim, USD)",
+               separator=True),
     ActionSpec("attach_clip", "Attach &Clip...", "&File", (),
                "Give a BVH walk to the selected characters (all if none is selected)"),
     ActionSpec("export_csv", "&CSV...", "&File", ("Ctrl+E",),

@@ -8,7 +8,8 @@ user cancelled, ``cancelled(result)``: a Python thread cannot be stopped midway,
 cancelled job runs to its end and its result is then dropped or taken back.  An edit
 is a prepared one (``session.prepare_*``) that is never committed; a loaded scene is
 dropped, a written file removed.  One job runs at a time; :attr:`busy` tells the
-tools to wait.
+tools to wait.  A job that knows how far it is calls :meth:`JobRunner.report` from its
+thread, and the dialog shows a bar instead of a busy indicator.
 """
 
 from __future__ import annotations
@@ -21,6 +22,10 @@ from ..scene.model import SceneError
 from .waiting import wait_until
 
 SHOW_AFTER_MS = 300
+#: How often the dialog shows the progress a job reports.
+PROGRESS_MS = 100
+#: Steps of the progress bar.
+PROGRESS_STEPS = 1000
 
 
 class _Worker(QtCore.QThread):
@@ -57,6 +62,10 @@ class JobRunner(QtCore.QObject):
         self._dialog: QtWidgets.QProgressDialog | None = None
         self._cancelled = False
         self._callbacks: tuple = ()
+        self._progress: tuple[float, float] | None = None
+        self._progress_timer = QtCore.QTimer(self)
+        self._progress_timer.setInterval(PROGRESS_MS)
+        self._progress_timer.timeout.connect(self._show_progress)
 
     @property
     def busy(self) -> bool:
@@ -74,6 +83,7 @@ class JobRunner(QtCore.QObject):
         if self.busy:
             return False
         self._cancelled = False
+        self._progress = None
         self._callbacks = (done, failed, cancelled)
         self._worker = _Worker(fn, self)
         self._worker.finished.connect(self._finished)
@@ -87,8 +97,27 @@ class JobRunner(QtCore.QObject):
         dialog.hide()
         self._dialog = dialog
         QtCore.QTimer.singleShot(SHOW_AFTER_MS, self._show_dialog)
+        self._progress_timer.start()
         self._worker.start()
         return True
+
+    def report(self, done: float, total: float) -> None:
+        """How far the running job is; safe to call from the job's thread."""
+        self._progress = (float(done), float(total))
+
+    @property
+    def progress(self) -> tuple[int, int] | None:
+        """The progress dialog's bar: ``(value, maximum)``; None without one or no bar."""
+        if self._dialog is None or self._dialog.maximum() == 0:
+            return None
+        return self._dialog.value(), self._dialog.maximum()
+
+    def _show_progress(self) -> None:
+        progress, dialog = self._progress, self._dialog
+        if progress is None or dialog is None or not progress[1] > 0:
+            return
+        dialog.setMaximum(PROGRESS_STEPS)
+        dialog.setValue(round(PROGRESS_STEPS * min(max(progress[0] / progress[1], 0.0), 1.0)))
 
     def cancel(self) -> None:
         """Cancel the running job: the UI moves on now, its effect is undone at its end."""
@@ -117,6 +146,7 @@ class JobRunner(QtCore.QObject):
 
     def _finished(self) -> None:
         worker, self._worker = self._worker, None
+        self._progress_timer.stop()
         self._close_dialog()
         done, failed, cancelled = self._callbacks
         worker.wait()

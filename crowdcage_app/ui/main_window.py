@@ -29,6 +29,7 @@ from .jobs import JobRunner
 from .motion_actions import MotionActions
 from .params_panel import HISTORY_MB, HISTORY_STEPS, ParamsPanel
 from .recovery import Recovery, autosave_interval_ms, state_dir
+from .simulate_dialog import new_from_simulation
 from .solver_thread import SolverThread
 from .spatial_view import SpatialView
 from .tools import ToolController
@@ -152,7 +153,8 @@ class MainWindow(QtWidgets.QMainWindow):
             return lambda: self.tools.set_tool(name)
 
         return {
-            "new": self.new_scene, "open": self.open_dialog, "save": self.save,
+            "new": self.new_scene, "new_simulation": lambda: new_from_simulation(self),
+            "open": self.open_dialog, "save": self.save,
             "save_as": self.save_as_dialog, "import": self.import_dialog,
             "export_csv": self.export_dialog, "quit": self.close,
             "undo": edit("undo"), "redo": edit("redo"),
@@ -419,7 +421,8 @@ class MainWindow(QtWidgets.QMainWindow):
 
     def import_dialog(self) -> None:
         name, _ = QtWidgets.QFileDialog.getOpenFileName(
-            self, "Import trajectories", "", "Trajectories (*.txt *.csv *.tsv);;All files (*)")
+            self, "Import trajectories", "",
+            "Trajectories (*.txt *.csv *.tsv *.sqlite *.usda *.usdc *.usd);;All files (*)")
         if name:
             self.import_path(Path(name))
 
