@@ -5,6 +5,7 @@ the offscreen platform is set here, before anything can import Qt.
 """
 
 import os
+import sys
 from pathlib import Path
 
 import pytest
@@ -45,3 +46,13 @@ def hopping():
     """The chicken-hopping sample, loaded once per test module."""
     from crowdcage_app.scene.fileformat import load_scene
     return load_scene(SAMPLE_SCENES / "hopping.crowd")
+
+
+@pytest.fixture(autouse=True)
+def _collect_like_the_editor():
+    """Once an editor window has switched the automatic collector off (see
+    ``ui/ui_gc.py``), collect between tests as its UI-thread timer would."""
+    yield
+    ui_gc = sys.modules.get("crowdcage_app.ui.ui_gc")
+    if ui_gc is not None and ui_gc._collector is not None:
+        ui_gc._collector.check()
