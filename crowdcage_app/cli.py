@@ -39,7 +39,8 @@ def _import_parser(sub) -> None:
 
     p = sub.add_parser("import", help="convert trajectory data into a .crowd scene",
                        description="Convert pedestrian trajectories into a .crowd scene.")
-    p.add_argument("source", type=Path, help="trajectory file (obsmat, trajnet, hermes or csv)")
+    p.add_argument("source", type=Path, help="trajectory file (obsmat, trajnet, hermes, csv), "
+                   "a JuPedSim .sqlite run or a USD .usda/.usdc/.usd stage")
     p.add_argument("-o", "--output", type=Path, required=True, help="scene file to write")
     p.add_argument("--format", default="auto", choices=("auto", *FORMATS),
                    help="input format (default: detect from the file)")

@@ -1,0 +1,1 @@
+"""Crowd measurements through PedPy: density, speed, N-t, flow (no Qt)."""
