@@ -341,7 +341,9 @@ def test_detect_format_rules(tmp_path):
     sqlite = tmp_path / "run.db"
     sqlite.write_bytes(b"SQLite format 3\x00" + bytes(100))
     assert detect_format(sqlite) == "jupedsim"
-    assert set(FORMATS) == {"obsmat", "trajnet", "hermes", "csv", "jupedsim"}
+    assert detect_format(write(tmp_path, "f.usda", "#usda 1.0\n")) == "usd"
+    assert detect_format(write(tmp_path, "stage.bin", "PXR-USDC")) == "usd"
+    assert set(FORMATS) == {"obsmat", "trajnet", "hermes", "csv", "jupedsim", "usd"}
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])

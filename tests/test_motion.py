@@ -8,7 +8,7 @@ from crowdcage_app.edit.session import EditSession
 from crowdcage_app.motion.attach import attach_clip, load_clip
 from crowdcage_app.motion.follow import MotionError, evaluate, foot_sliding, pose_at, poses
 from crowdcage_app.motion.gait import Gait, GaitError, LoopedClip, analyse_clip
-from crowdcage_app.motion.kinematics import slerp
+from crowdcage_app.scene.quaternions import slerp
 from crowdcage_app.scene.fileformat import load_scene, save_scene
 from crowdcage_app.scene.model import Scene
 from crowdcage_app.scene.validate import validate

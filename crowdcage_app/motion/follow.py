@@ -33,9 +33,10 @@ from dataclasses import dataclass, fields
 import numpy as np
 from ..scene.model import Scene, SceneError
 from ..scene.paths import tangents
+from ..scene.quaternions import multiply, slerp
 from .gait import LoopedClip
 from .ik import leg_ik
-from .kinematics import forward_kinematics, matrices, multiply, slerp
+from .kinematics import forward_kinematics, matrices
 
 DEFAULT_BLEND = 0.15  # seconds of clip time to fade a foot hold in and out
 

@@ -68,32 +68,6 @@ def euler_degrees(rotations: np.ndarray, order: str) -> np.ndarray:
     return np.unwrap(angles, period=360.0, axis=0)
 
 
-def multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Quaternion products ``a * b`` (apply ``b`` first), ``(..., 4)`` each."""
-    av, aw = a[..., :3], a[..., 3:]
-    bv, bw = b[..., :3], b[..., 3:]
-    return np.concatenate([aw * bv + bw * av + np.cross(av, bv),
-                           aw * bw - np.sum(av * bv, axis=-1, keepdims=True)], axis=-1)
-
-
-def slerp(q0: np.ndarray, q1: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Spherical linear interpolation from ``q0`` to ``q1`` (``(..., 4)``) by ``w (...)``.
-
-    Takes the shorter arc; scipy's ``Slerp`` gives the same rotations but works on one
-    key sequence at a time, and this runs over every joint of every pose at once.
-    """
-    dot = np.sum(q0 * q1, axis=-1)
-    q1 = np.where(dot[..., None] < 0, -q1, q1)
-    angle = np.arccos(np.clip(np.abs(dot), 0.0, 1.0))
-    sin = np.sin(angle)
-    near = sin < 1e-9  # (almost) the same rotation: linear interpolation is exact enough
-    safe = np.where(near, 1.0, sin)
-    a = np.where(near, 1.0 - w, np.sin((1.0 - w) * angle) / safe)
-    b = np.where(near, w, np.sin(w * angle) / safe)
-    q = a[..., None] * q0 + b[..., None] * q1
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
-
-
 def matrices(rotations: np.ndarray) -> np.ndarray:
     """Rotation matrices ``(..., 3, 3)`` of quaternions ``(..., 4)``."""
     lead = rotations.shape[:-1]

@@ -14,15 +14,20 @@ Formats (:data:`FORMATS`)
     A JuPedSim run's SQLite trajectory file (:mod:`.jupedsim_import`), detected by its
     SQLite header: positions as stored, ``frame / fps`` seconds, the walkable area's
     holes and outline as obstacles.
+``usd``
+    A USD stage (:mod:`.usd_import`), detected by its suffix (``.usda``, ``.usdc``,
+    ``.usd``) or header (``#usda``, ``PXR-USDC``): each SkelRoot and each moving
+    transform is a character at ``time code / timeCodesPerSecond`` seconds, and a
+    skeleton's animation comes back as a clip.
 ``csv``
     The export format of :mod:`.csv_export`: a header naming at least
     ``character,frame,time,x,y`` (any order), then one row per point; ``time`` is used
     as is, ``frame`` only orders a character's rows.
 
 Line ends may be LF or CRLF; empty lines are skipped.  ``auto`` detection picks jupedsim
-for an SQLite file, csv for a ``.csv`` name or a first line starting with ``character``,
-otherwise counts the whitespace columns of the first non-empty line: 8 obsmat, 5 hermes,
-4 trajnet.
+for an SQLite file, usd for a USD name or header, csv for a ``.csv`` name or a first line
+starting with ``character``, otherwise counts the whitespace columns of the first
+non-empty line: 8 obsmat, 5 hermes, 4 trajnet.
 
 Rules (each one that applies adds a line to :attr:`ImportResult.warnings`)
 --------------------------------------------------------------------------
@@ -71,9 +76,10 @@ from .csv_export import CSV_COLUMNS, MAX_LABEL
 from .jupedsim_import import is_sqlite, read_jupedsim
 from .model import Scene, SceneError, SpatialInteractions
 from .paths import interaction_coordinates, tangents
+from .usd_import import is_usd, read_usd
 from .validate import validate
 
-FORMATS = ("obsmat", "trajnet", "hermes", "csv", "jupedsim")
+FORMATS = ("obsmat", "trajnet", "hermes", "csv", "jupedsim", "usd")
 DEFAULT_MAX_GAP_STEPS = 10
 DEFAULT_GROUP_MAX_DISTANCE = 3.0  # metres
 DEFAULT_GROUP_INTERVAL = 1.0  # seconds
@@ -159,6 +165,8 @@ def detect_format(path: str | os.PathLike) -> str:
     """
     if is_sqlite(Path(path)):
         return "jupedsim"
+    if is_usd(Path(path)):
+        return "usd"
     return _detect(str(path), Path(path), _read_text(Path(path), str(path)))
 
 
@@ -173,7 +181,7 @@ def import_trajectories(path: str | os.PathLike, format: str = "auto", dt: float
     Parameters
     ----------
     path : path-like
-    format : {"auto", "obsmat", "trajnet", "hermes", "csv", "jupedsim"}
+    format : {"auto", "obsmat", "trajnet", "hermes", "csv", "jupedsim", "usd"}
     dt : float, optional
         Seconds per frame step; defaults per format (0.4, 0.4, 1/16).  For csv it
         only sets ``fps`` (default: the median time step in the file).
@@ -214,6 +222,8 @@ def import_trajectories(path: str | os.PathLike, format: str = "auto", dt: float
                                     f"got {group_interval!r}")
     if format == "jupedsim" or (format == "auto" and is_sqlite(source)):
         return _import_jupedsim(source, groups)
+    if format == "usd" or (format == "auto" and is_usd(source)):
+        return _import_usd(source, groups, dt)
     text = _read_text(source, label)
     fmt = _detect(label, source, text) if format == "auto" else format
     warnings: list[str] = []
@@ -244,6 +254,20 @@ def _import_jupedsim(source: Path, groups: str | os.PathLike | None) -> ImportRe
     scene.metadata = {"source": source.name, "format": "jupedsim",
                       "dt": 1.0 / scene.metadata["fps"], "frame_step": 1, "groups": None,
                       "walkable": scene.metadata["walkable"], "import_warnings": list(warnings)}
+    return ImportResult(validate(scene), warnings)
+
+
+def _import_usd(source: Path, groups: str | os.PathLike | None, dt: float | None) -> ImportResult:
+    """A USD stage (:mod:`.usd_import`), validated, with the usual metadata."""
+    for option, value in (("groups file", groups), ("dt", dt)):
+        if value is not None:
+            raise TrajectoryImportError(f"{source}: a USD stage takes no {option} (its time "
+                                        f"codes and prims say everything)")
+    scene, warnings = read_usd(source)
+    stage = scene.metadata
+    scene.metadata = {"source": source.name, "format": "usd",
+                      "dt": 1.0 / stage["time_codes_per_second"], "frame_step": 1,
+                      "groups": None, **stage, "import_warnings": list(warnings)}
     return ImportResult(validate(scene), warnings)
 
 
