@@ -147,6 +147,9 @@ ACTIONS: tuple[ActionSpec, ...] = (
     ActionSpec("tempo", "Show T&empo", "&View", ("E",),
                "Colour the time tracks where an edit made a walker faster (red) or slower "
                "(blue) than recorded", checkable=True),
+    ActionSpec("analysis", "&Analysis", "&View", ("Shift+A",),
+               "Density, speed and flow through PedPy in a dock, with the measurement area "
+               "and line drawn in the spatial view (drag their corners)", checkable=True),
     ActionSpec("skeletons", "Show S&keletons", "&View", ("K",),
                "Draw the characters with clips as skeletons at the current time",
                checkable=True),

@@ -23,6 +23,7 @@ from ..scene.fileformat import load_scene, save_scene
 from ..scene.importers import import_trajectories
 from ..scene.model import Scene
 from .actions import Actions
+from .analysis_panel import AnalysisPanel
 from .drag_controller import DragController
 from .editor import Editor
 from .jobs import JobRunner
@@ -34,6 +35,7 @@ from .solver_thread import SolverThread
 from .spatial_view import SpatialView
 from .tools import ToolController
 from .track_view import TrackView
+from .ui_gc import collect_on_ui_thread
 
 SLIDER_STEPS = 1000
 MAX_RECENT = 8
@@ -65,6 +67,7 @@ class MainWindow(QtWidgets.QMainWindow):
 
     def __init__(self, scene: Scene, path: Path | None = None, state: Path | None = None) -> None:
         super().__init__()
+        collect_on_ui_thread()        # before any worker thread starts
         self.resize(1280, 860)
         self.state = Path(state) if state is not None else state_dir()
         self.recovery = Recovery(self.state / "recovery")
@@ -80,6 +83,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.auto_resolve = False       # Resolve Collisions after each drag's release
         self._build_layout()
         self.motion = MotionActions(self)
+        self.analysis = AnalysisPanel(self)
         self.actions = Actions(self, self._handlers())
         menus = self.actions.build_menus(self.menuBar())
         self.recent_menu = QtWidgets.QMenu("Open &Recent", self)
@@ -175,6 +179,7 @@ class MainWindow(QtWidgets.QMainWindow):
             "links": self.spatial.show_links,
             "tempo": self.track.tempo.show_tempo,
             **self.motion.handlers(),
+            **self.analysis.handlers(),
         }
 
     def _show_boundary_interactions(self) -> None:
@@ -231,6 +236,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self._show_boundary_interactions()
         self.params_panel.set_params(self.session.params)
         self.motion.set_session(self.session, self.editor)
+        self.analysis.set_session(self.session, self.editor)
         self.editor.set_quality_overlay(self.actions["quality"].isChecked())
         fps = float(np.median(scene.fps)) if scene.n_characters else 30.0
         self.frame_step = 1.0 / fps if fps > 0 else 1.0 / 30.0
@@ -308,6 +314,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.spatial.set_time(self.current_time)
         self.track.set_time(self.current_time)
         self.motion.preview.set_time(self.current_time)
+        self.analysis.set_time(self.current_time)
 
     def _slider_moved(self, value: int) -> None:
         self.set_time(self.t0 + (self.t1 - self.t0) * value / SLIDER_STEPS)
@@ -504,4 +511,5 @@ class MainWindow(QtWidgets.QMainWindow):
         self.tools.close()
         self.solver.stop()
         self.motion.close()
+        self.analysis.close()
         event.accept()
