@@ -21,9 +21,9 @@ AREA = shapely.Polygon([(0, 0), (20, 0), (20, 6), (0, 6)],
 def run(tmp_path_factory):
     """Twelve agents walking 20 m past a pillar to an exit, written every 10th step (10 fps)."""
     out = tmp_path_factory.mktemp("jps") / "run.sqlite"
+    writer = jps.SqliteTrajectoryWriter(output_file=out, every_nth_frame=10)
     sim = jps.Simulation(model=jps.CollisionFreeSpeedModel(), geometry=AREA,
-                         trajectory_writer=jps.SqliteTrajectoryWriter(output_file=out,
-                                                                      every_nth_frame=10))
+                         trajectory_writer=writer)
     exit_id = sim.add_exit_stage([(19, 0), (20, 0), (20, 6), (19, 6)])
     journey = sim.add_journey(jps.JourneyDescription([exit_id]))
     start = shapely.Polygon([(0, 0), (5, 0), (5, 6), (0, 6)])
@@ -34,6 +34,7 @@ def run(tmp_path_factory):
             journey_id=journey, stage_id=exit_id, position=position))
     while sim.agent_count() > 0 and sim.iteration_count() < 5000:
         sim.iterate()
+    writer.close()                    # it holds its last frames until closed
     return out
 
 
