@@ -70,7 +70,8 @@ def test_targets_are_judged_on_rows_d_and_e():
 def test_plain_text_prints_a_table_and_target_lines(capsys, monkeypatch):
     fake = dict(bench_row("a", 1), row="d")
     monkeypatch.setattr(cli, "bench_row", lambda row, repeat: fake)
-    assert cli.main(["--rows", "d", "--repeat", "1"]) == 0
+    assert cli.main(["--rows", "d", "--repeat", "1", "--collision-radius", "0",
+                     "--simulation", "none"]) == 0
     out = capsys.readouterr().out.splitlines()
     assert out[0].split() == ["d"] and out[1].split()[0] == "characters"
     targets = [line for line in out if line.startswith("target row d:")]
