@@ -78,6 +78,10 @@ def test_the_shortcut_opens_the_dock_beside_the_parameters_with_the_default_area
     np.testing.assert_array_equal(x, panel.measurement.time)
     np.testing.assert_array_equal(y, panel.measurement.classic_density)
     assert "crossed the line" in panel.widget.status.text()
+    # Densities below 1 /m² are shown as they are, not as "m1/m²" thousandths.
+    for plot, side in ((panel.widget.density, "left"), (panel.widget.fd, "bottom")):
+        axis = plot.getAxis(side)
+        assert axis.autoSIPrefixScale == 1.0 and "(1/m²)" in axis.labelString()
 
 
 def test_dragging_a_corner_of_the_area_measures_it_again(window, qtbot):
@@ -106,11 +110,14 @@ def test_an_edit_is_measured_again(window, qtbot):
     panel = open_analysis(window, qtbot)
     before = panel.measurement
     cage = lasso(window, qtbot, rect(-12, -12, 12, 12))
-    measured(window, qtbot)
+    lassoed = measured(window, qtbot)
+    points = window.scene_data.points.copy()
+    QTest.keyClick(window, QtCore.Qt.Key.Key_V)                 # Select / Drag
     handle_drag(window, qtbot, cage, 0, (80, 0))
     shown = measured(window, qtbot)
-    assert window.actions["undo"].isEnabled()
-    assert shown is not before
+    assert np.abs(window.scene_data.points - points).max() > 0.5   # the drag moved paths
+    assert shown is not lassoed
+    assert not np.array_equal(shown.classic_density, before.classic_density)
     same(shown, window.scene_data, panel.area(), panel.line())
     # Undo measures again too: back to the first figures.
     QTest.keyClick(window, QtCore.Qt.Key.Key_Z, QtCore.Qt.KeyboardModifier.ControlModifier)

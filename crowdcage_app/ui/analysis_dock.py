@@ -15,11 +15,12 @@ import pyqtgraph as pg
 from PySide6 import QtCore, QtWidgets
 
 from ..analysis.measure import Measurement
+from .style import MEASURE_LINE_RGB
 
 CLASSIC_PEN = pg.mkPen((230, 126, 34), width=2)
 VORONOI_PEN = pg.mkPen((41, 128, 185), width=2)
 SPEED_PEN = pg.mkPen((39, 174, 96), width=2)
-NT_PEN = pg.mkPen((200, 0, 170), width=2)      # the line's colour in the spatial view
+NT_PEN = pg.mkPen(MEASURE_LINE_RGB, width=2)   # the line's colour in the spatial view
 CURSOR_PEN = pg.mkPen((211, 84, 0), width=1.5)
 ERROR_STYLE = "color: #c0392b"
 
@@ -40,13 +41,13 @@ class AnalysisDock(QtWidgets.QWidget):
         self.speed = self._plot(1, "mean speed", "m/s")
         self.nt = self._plot(2, "crossed the line (N-t)", "")
         self.fd = self.graphs.addPlot(row=3, col=0)
-        self.fd.setLabel("bottom", "density", "1/m²")
-        self.fd.setLabel("left", "speed", "m/s")
+        _label(self.fd, "bottom", "density", "1/m²")
+        _label(self.fd, "left", "speed", "m/s")
         self.fd.setTitle("fundamental diagram", size="9pt")
         self.fd.showGrid(x=True, y=True, alpha=0.2)
         self.speed.setXLink(self.density)
         self.nt.setXLink(self.density)
-        self.nt.setLabel("bottom", "time", "s")
+        _label(self.nt, "bottom", "time", "s")
         legend = self.density.addLegend(offset=(-4, 4))
         self.classic_curve = self.density.plot(pen=CLASSIC_PEN, name="classic")
         self.voronoi_curve = self.density.plot(pen=VORONOI_PEN, name="Voronoi")
@@ -88,7 +89,7 @@ class AnalysisDock(QtWidgets.QWidget):
     def _plot(self, row: int, title: str, units: str) -> pg.PlotItem:
         plot = self.graphs.addPlot(row=row, col=0)
         plot.setTitle(title, size="9pt")
-        plot.setLabel("left", units=units)
+        _label(plot, "left", "", units)
         plot.showGrid(x=True, y=True, alpha=0.2)
         plot.setMouseEnabled(y=False)
         return plot
@@ -102,7 +103,7 @@ class AnalysisDock(QtWidgets.QWidget):
         self.nt_curve.setData(m.time, m.nt.astype(np.float64))
         _, density, speed = m.fundamental_diagram()
         self.fd_points.setData(density, speed)
-        self.fd.setLabel("bottom", f"{m.density_method} density", "1/m²")
+        _label(self.fd, "bottom", f"{m.density_method} density", "1/m²")
         crossed = int(m.nt[-1]) if len(m.nt) else 0
         peak = np.nanmax(m.classic_density) if np.isfinite(m.classic_density).any() else 0.0
         self.status.setStyleSheet("")
@@ -128,3 +129,16 @@ class AnalysisDock(QtWidgets.QWidget):
     def set_time(self, t: float) -> None:
         for cursor in self.cursors:
             cursor.setValue(t)
+
+
+def _label(plot: pg.PlotItem, side: str, text: str, units: str) -> None:
+    """Label an axis in its units as they are: pyqtgraph would put an SI prefix on
+    them and rescale the ticks (0.4 1/m² shown as 400 "m1/m²").
+
+    Switching the prefix off computes the axis's scale once more, from its range then;
+    the first call comes before any data (range 0 to 1), so that scale stays 1.
+    """
+    axis = plot.getAxis(side)
+    if axis.autoSIPrefix:
+        axis.enableAutoSIPrefix(False)
+    plot.setLabel(side, text, units)

@@ -21,11 +21,8 @@ from ..analysis.geometry import default_area, default_line
 from ..analysis.measure import AnalysisCancelled, Measurement, measure_scene
 from ..scene.model import Scene, SceneError
 from .analysis_dock import AnalysisDock
+from .style import LABEL_RGB, MEASURE_AREA_RGB, MEASURE_LINE_RGB, measure_pen
 
-# Green and magenta: no cage colour is near them, so the area reads over any paths.
-AREA_PEN = pg.mkPen((0, 160, 60), width=2.5)
-LINE_PEN = pg.mkPen((200, 0, 170), width=2.5)
-HANDLE_PEN = pg.mkPen((20, 20, 20), width=1)
 #: How often the dock shows the running measurement's progress.
 PROGRESS_MS = 100
 
@@ -140,10 +137,11 @@ class AnalysisPanel(QtCore.QObject):
         for roi in (self.area_roi, self.line_roi):
             if roi is not None:
                 view.removeItem(roi)
-        self.area_roi = pg.PolyLineROI(area.tolist(), closed=True, movable=False, pen=AREA_PEN,
-                                       handlePen=HANDLE_PEN)
-        self.line_roi = pg.LineSegmentROI(line.tolist(), movable=False, pen=LINE_PEN,
-                                          handlePen=HANDLE_PEN)
+        handles = pg.mkPen(LABEL_RGB)
+        self.area_roi = pg.PolyLineROI(area.tolist(), closed=True, movable=False,
+                                       pen=measure_pen(MEASURE_AREA_RGB), handlePen=handles)
+        self.line_roi = pg.LineSegmentROI(line.tolist(), movable=False,
+                                          pen=measure_pen(MEASURE_LINE_RGB), handlePen=handles)
         for roi in (self.area_roi, self.line_roi):
             roi.setZValue(40)
             roi.sigRegionChangeFinished.connect(lambda _: self.schedule())

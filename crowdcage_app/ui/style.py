@@ -9,7 +9,9 @@ the same in the spatial view and in the time-track view.  The roles:
 - selection: magenta, which nothing else uses;
 - faded: light grey, for things shown for context only;
 - problem: red (over-stretched cage edges, collisions) -- red means "wrong" only;
-- pinned handles: a black square with a white rim, larger than a normal handle.
+- pinned handles: a black square with a white rim, larger than a normal handle;
+- measurement (View > Analysis): the area dashed near-black, the line dashed deep
+  blue (far more saturated than the paths), so neither reads as a cage or a selection.
 
 Pens are cosmetic (width in pixels at any zoom).  Functions return fresh objects, so
 callers may modify what they get.
@@ -37,6 +39,8 @@ HELD_RGB = (200, 30, 30)           # points the interactions cut by a cage hold 
 CURSOR_RGB = (230, 120, 30)
 DROP_RGB = (30, 150, 90)
 LABEL_RGB = (40, 40, 40)
+MEASURE_AREA_RGB = (25, 25, 25)
+MEASURE_LINE_RGB = (0, 70, 230)
 
 # Cage colours, cycled by cage number.  Distinct from each other, from the roles
 # above, and readable on white at 1-3 px.
@@ -211,3 +215,10 @@ def interior_pen(index: int) -> QtGui.QPen:
 
 def axis_text_pen() -> QtGui.QPen:
     return pen(LABEL_RGB, 1)
+
+
+def measure_pen(color: tuple[int, int, int]) -> QtGui.QPen:
+    """A dashed 2.5 px pen for the Analysis dock's area and line."""
+    pen = pg.mkPen(color, width=2.5)
+    pen.setStyle(QtCore.Qt.PenStyle.DashLine)
+    return pen
