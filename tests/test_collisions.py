@@ -226,8 +226,9 @@ def test_crossing_at_half_a_metre_is_cleared_once_walkers_plan_pace_and_lanes(cr
     assert ratio.min() >= 1 / 1.3 - 1e-9 and ratio.max() <= 1 / 0.4 + 1e-9   # the plan's rates
     # Issue 14's figures (README): waits were up to 11.5 s (mean 5.3 s among those
     # who waited) and paths moved up to 3.2 m with the first-come yield stage.  Its
-    # targets: mean <= 1.5 s and paths <= 1.5 m (met), every wait <= 3 s (not met).
-    assert report["waits"]["max_s"] <= 4.0 + 1e-9 and report["waits"]["mean_waiting_s"] <= 1.5
+    # targets: every wait <= 3 s, mean <= 1.5 s and paths <= 1.5 m (waits up to 4 s
+    # reached 3.96 s).
+    assert report["waits"]["max_s"] <= 3.0 + 1e-9 and report["waits"]["mean_waiting_s"] <= 1.5
     assert report["deviation"]["max_m"] <= 1.5
     # Side-steps turn a heading faster than the cages' blends (0.07 rad a frame): most
     # walkers stay under 0.2, a few reach 0.58 (side-stepping while they slow down).

@@ -61,7 +61,7 @@ class ZipperParams:
 
     step: float = 0.1
     rates: tuple[float, ...] = (0.4, 0.7, 1.0, 1.3)   # equally spaced, 1 among them
-    max_wait: float = 4.0
+    max_wait: float = 3.0         # the longest wait: beyond it lanes must part them
     lane_step: float = 0.05
     lane_moves: int = 2           # lanes move up to this many levels a step (1 m/s)
     max_offset: float = 1.35          # the cages' last pushes add up to about 0.15
