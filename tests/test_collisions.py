@@ -452,10 +452,11 @@ def test_cancel_stops_with_everything_unchanged_and_progress_is_reported():
     with pytest.raises(Cancelled):
         avoid_collisions(scene, 0.5, progress=lambda done, total: calls.append((done, total)),
                          cancel=lambda: len(calls) >= 2)
-    # auto has three stages of 50 steps: pushing alone, the walkers' plans, iterations.
-    assert records_equal(scene, before) and len(calls) == 2 and calls[0] == (0, 150)
-    assert all(total == 150 for _, total in calls)
-    for strategy, total in (("auto", 150), ("spatial", 50)):
+    # auto has four stages of 50 steps: pushing alone, the walkers' plans, iterations,
+    # and plans with longer waits when collisions are left.
+    assert records_equal(scene, before) and len(calls) == 2 and calls[0] == (0, 200)
+    assert all(total == 200 for _, total in calls)
+    for strategy, total in (("auto", 200), ("spatial", 50)):
         calls.clear()
         avoid_collisions(scene, 0.5, strategy=strategy,
                          progress=lambda done, total: calls.append((done, total)))

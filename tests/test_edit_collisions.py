@@ -94,3 +94,45 @@ def test_the_waiting_cost_reaches_the_planner_from_a_script_and_from_the_session
     session.undo()
     session.params.collision_wait_cost = 0.25
     assert session.avoid_collisions(radius=0.5, max_push=0.0)["auto"]["wait_cost"] == 0.25
+
+
+def test_plans_that_leave_collisions_are_tried_again_with_longer_waits(monkeypatch):
+    """When the plans with waits up to 3 s leave collisions the cages cannot part, auto
+    plans again with waits up to 4 s and keeps the try that leaves fewer; a try that
+    clears the crowd is kept as it is.  (The real cases take a minute: the crossing at
+    r = 0.5 with a waiting cost of 0.9 leaves 196 pairs with 3 s waits and 1 with 4 s.)"""
+    from crowdcage_app.edit import collision_edit
+    from crowdcage_app.solve.collision_detect import Collisions
+    from crowdcage_app.solve.collision_resolve import RelaxLog
+
+    from test_collisions import head_on_pair
+
+    scene = head_on_pair()
+    one = Collisions(np.array([0]), np.array([1]), *np.zeros((4, 1)))
+
+    def run(left_by_wait):
+        calls = []
+
+        def fake(scene, radius, max_iterations, obstacles_only, strategy, *rest, **options):
+            wait = options.get("max_wait", collision_edit.ZipperParams.max_wait)
+            calls.append(("push" if strategy == "spatial" and "wait_cost" not in options
+                          else f"wait {wait:g}"))
+            if calls[-1] == "push":
+                return scene.points, scene.times, RelaxLog(found=one, left=one)
+            left = left_by_wait[wait]
+            log = RelaxLog(found=one, left=one if left else Collisions.empty(),
+                           converged=not left, planned=True)
+            return scene.points + wait, scene.times, log
+
+        monkeypatch.setattr(collision_edit, "_relax", fake)
+        points, _, report = collision_edit.avoid_collisions(scene, 0.5, max_push=0.0)
+        return calls, points, report
+
+    calls, points, report = run({3.0: True, 4.0: False})
+    assert calls == ["push", "wait 3", "wait 4"] and report["auto"]["max_wait_s"] == 4.0
+    np.testing.assert_array_equal(points, scene.points + 4.0)
+    calls, points, report = run({3.0: False, 4.0: False})
+    assert calls == ["push", "wait 3"] and report["auto"]["max_wait_s"] == 3.0
+    calls, points, report = run({3.0: True, 4.0: True})    # no better: the shorter waits
+    assert calls == ["push", "wait 3", "wait 4"] and report["auto"]["max_wait_s"] == 3.0
+    np.testing.assert_array_equal(points, scene.points + 3.0)

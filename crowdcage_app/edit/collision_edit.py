@@ -39,6 +39,10 @@ MAX_PUSH = 1.5
 WAIT_COST = 1.0
 #: The range of ``wait_cost``.
 WAIT_COST_RANGE = (0.01, 100.0)
+#: Longest wait the walkers' plans may give on a second try, made only when the first
+#: (``ZipperParams.max_wait``) leaves collisions the cages cannot part: longer waits
+#: leave fewer collisions to part, and the try that leaves fewer is kept.
+RETRY_MAX_WAIT = 4.0
 #: What to do with the cages of an overlap afterwards (the session builds them).
 KEEP = ("original", "merged")
 
@@ -281,8 +285,9 @@ def _run(scene: Scene, radius: float, max_iterations: int, obstacles_only: bool,
     trial = None
     runs = 2 if strategy == "auto" and not obstacles_only else 1
     # Stages of max_iterations steps each: the push trial, the walkers' plans (auto's
-    # yield stage, often the longest), the iterations.
-    stages = 3 if runs == 2 else 1
+    # yield stage, often the longest), the iterations, and the plans' second try with
+    # longer waits (skipped, so the bar jumps, when the first clears the crowd).
+    stages = 4 if runs == 2 else 1
     total = stages * max_iterations
 
     def stage(k: int) -> Callable[[int, int], None] | None:
@@ -293,13 +298,21 @@ def _run(scene: Scene, radius: float, max_iterations: int, obstacles_only: bool,
     if runs == 2:
         points, times, trial = _relax(scene, radius, max_iterations, False, "spatial", movable,
                                       active, stage(0), cancel, max_push)
+    max_wait = ZipperParams.max_wait
     if trial is not None and trial.converged:
         log = trial
     else:
+        found = None if trial is None else trial.found
         points, times, log = _relax(scene, radius, max_iterations, obstacles_only, strategy,
-                                    movable, active, stage(stages - 1), cancel,
-                                    found=None if trial is None else trial.found,
-                                    wait_cost=wait_cost, plans=stage(1) if stages == 3 else None)
+                                    movable, active, stage(2 if runs == 2 else 0), cancel,
+                                    found=found, wait_cost=wait_cost,
+                                    plans=stage(1) if runs == 2 else None)
+        if runs == 2 and log.planned and not log.converged:
+            retry = _relax(scene, radius, max_iterations, obstacles_only, strategy, movable,
+                           active, None, cancel, found=found, wait_cost=wait_cost,
+                           plans=stage(3), max_wait=RETRY_MAX_WAIT)
+            if _left(retry[2]) < _left(log):
+                (points, times, log), max_wait = retry, RETRY_MAX_WAIT
     if progress is not None:
         progress(total, total)
     report = _report(scene, points, times, log, radius, strategy, obstacles_only)
@@ -311,18 +324,25 @@ def _run(scene: Scene, radius: float, max_iterations: int, obstacles_only: bool,
         if log is not trial:
             # False: the crowd was too dense to plan walker by walker; the cages did it all.
             report["auto"]["planned"] = log.planned
+            report["auto"]["max_wait_s"] = max_wait
     report["wall_ms"] = (time.perf_counter() - start) * 1e3
     return points, times, report
+
+
+def _left(log: RelaxLog) -> int:
+    """Collisions and obstacle violations a run left."""
+    return len(log.left) + len(log.obstacle_left)
 
 
 def _relax(scene: Scene, radius: float, max_iterations: int, obstacles_only: bool, strategy: str,
            movable: np.ndarray | None, active: np.ndarray | None,
            progress: Callable[[int, int], None] | None, cancel: Callable[[], bool] | None,
            max_deviation: float = np.inf, found: Collisions | None = None,
-           wait_cost: float = WAIT_COST, plans: Callable[[int, int], None] | None = None
-           ) -> tuple[np.ndarray, np.ndarray, RelaxLog]:
+           wait_cost: float = WAIT_COST, plans: Callable[[int, int], None] | None = None,
+           max_wait: float = ZipperParams.max_wait) -> tuple[np.ndarray, np.ndarray, RelaxLog]:
     """:func:`~crowdcage_app.solve.collision_resolve.relax` on the scene, with the
-    progress and cancel callbacks (``plans``: the progress of the walkers' plans)."""
+    progress and cancel callbacks (``plans``: the progress of the walkers' plans) and
+    the plans' longest wait."""
 
     def on_iteration(done: int, total: int) -> None:
         if cancel is not None and cancel():
@@ -343,7 +363,7 @@ def _relax(scene: Scene, radius: float, max_iterations: int, obstacles_only: boo
     return relax(scene.points, scene.times, scene.offsets, radius, max_iterations,
                  obstacles=field, obstacles_only=obstacles_only, strategy=strategy,
                  movable=movable, active=active,
-                 params=RelaxParams(zipper=ZipperParams(wait=wait_cost)),
+                 params=RelaxParams(zipper=ZipperParams(wait=wait_cost, max_wait=max_wait)),
                  on_iteration=on_iteration, max_deviation=max_deviation, found=found,
                  on_plan=on_plan)
 
