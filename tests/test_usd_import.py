@@ -130,9 +130,38 @@ def test_markers_round_trip_exactly(markers):
         codes, translate = stage[prim]
         assert np.array_equal(back.track(c), codes / 50.0)
         assert np.array_equal(back.path(c), np.stack([translate[:, 0], -translate[:, 2]], axis=1))
+    # The prim names are made safe ("12.2" -> "12_2"); the export's customData gives
+    # the names and ids back as they were.
+    assert prims[3] == "c_12_2" and back.names == scene.names and back.names[3] == "12.2"
+    assert np.array_equal(back.ids, scene.ids)
+    assert back.fps[0] == 2.5 and back.fps[1] == 50.0
+    assert any("names and ids as the export kept them" in w for w in result.warnings)
+
+
+def restamped(source, target, change):
+    """A copy of the stage at ``source`` with ``change(prims)`` applied to /Crowd's children."""
+    stage = Usd.Stage.Open(str(source))
+    change(stage.GetPrimAtPath("/Crowd").GetChildren())
+    stage.GetRootLayer().Export(str(target))
+    return target
+
+
+@pytest.mark.parametrize("case", ["one prim without", "two prims with one id", "an id not a number"])
+def test_names_come_from_the_prims_unless_every_character_kept_its_own(markers, tmp_path, case):
+    scene, path = markers
+
+    def change(prims):
+        if case == "one prim without":
+            prims[5].ClearCustomDataByKey("crowdcage:id")
+        elif case == "two prims with one id":
+            prims[5].SetCustomDataByKey("crowdcage:id", prims[4].GetCustomDataByKey("crowdcage:id"))
+        else:
+            prims[5].SetCustomDataByKey("crowdcage:id", "1e3")
+
+    result = import_trajectories(restamped(path, tmp_path / "changed.usda", change))
+    back = result.scene
     assert back.names[3] == "12_2" and back.names[:3] == scene.names[:3] == ["8", "90", "76"]
     assert np.array_equal(np.delete(back.ids, 3), np.delete(scene.ids, 3))
-    assert back.fps[0] == 2.5 and back.fps[1] == 50.0
     assert any("names are the prim names" in w for w in result.warnings)
 
 
@@ -166,10 +195,10 @@ def test_skeleton_paths_are_the_root_joints_at_the_exported_times(walkers):
     for scene, path in walkers:
         back = import_trajectories(path).scene
         stage = joint_samples(path)
-        assert back.names == [scene.names[c].replace(" ", "_") for c in range(scene.n_characters)]
+        assert back.names == scene.names    # from the customData: "ped 0000", not "ped_0000"
         assert np.array_equal(back.ids, scene.ids)
         for c, name in enumerate(back.names):
-            codes, _, translations = stage[name]
+            codes, _, translations = stage[name.replace(" ", "_")]     # its prim
             # The stage holds the character at its export times, nothing else.
             assert np.array_equal(back.track(c), character_times(scene, c))
             assert np.array_equal(back.track(c) * 30.0, codes)

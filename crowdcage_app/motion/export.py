@@ -41,10 +41,10 @@ from ..scene.atomic import atomic_write
 from ..scene.bvh import POSITION_CHANNELS, ROTATION_CHANNELS, Bvh, format_bvh, rotation_order
 from ..scene.model import Scene, SceneError
 from ..scene.paths import tangents
+from ..scene.usd_import import USD_ID_KEY, USD_NAME_KEY, USD_SUFFIXES
 from .follow import Poses, evaluate
 from .kinematics import euler_degrees
 
-USD_SUFFIXES = (".usda", ".usdc", ".usd")
 MIN_RATE = 30.0  # frames per second of exported full-body motion, at least
 
 
@@ -259,6 +259,11 @@ def export_usd(scene: Scene, path: str | os.PathLike, ik: bool = True) -> dict[s
         else:
             _usd_transform(stage, f"/Crowd/{name}", scene, c, rate, heading[scene.frames(c)])
             counts["transforms"] += 1
+        # The prim name is the character's made safe; its own name and id go back to a
+        # USD import from here (the id as text: customData would store an int in 32 bits).
+        prim = stage.GetPrimAtPath(f"/Crowd/{name}")
+        prim.SetCustomDataByKey(USD_NAME_KEY, scene.names[c])
+        prim.SetCustomDataByKey(USD_ID_KEY, str(int(scene.ids[c])))
     _export_layer(stage.GetRootLayer(), target)
     return counts
 

@@ -70,6 +70,10 @@ from .usd_clip import (CLIP_VALUE_LIMIT, MAX_CLIP_VALUES, MAX_OVERSAMPLE, Skelet
 USD_SUFFIXES = (".usda", ".usdc", ".usd")
 #: The first bytes of a text (``#usda 1.0``) and of a binary (crate) USD layer.
 USD_HEADERS = (b"#usda", b"PXR-USDC")
+#: The customData key paths (``crowdcage`` -> ``name``, ``id``) where ``export_usd``
+#: keeps a character's own name and its id (as text), which an import gives back when
+#: every character has them.
+USD_NAME_KEY, USD_ID_KEY = "crowdcage:name", "crowdcage:id"
 #: The most path points (time samples over all characters) read from one stage.
 MAX_SAMPLES = 5_000_000
 #: The most joints of one skeleton that are rebuilt as a clip.
@@ -111,6 +115,8 @@ class _Track:
     points : (T, 2) float64
     times : (T,) float64
     skeleton : Skeleton or None
+    saved : (str, str) or None
+        The name and id an export kept in the prim's customData.
     """
 
     prim: str
@@ -118,6 +124,7 @@ class _Track:
     points: np.ndarray
     times: np.ndarray
     skeleton: Skeleton | None = None
+    saved: tuple[str, str] | None = None
 
 
 def is_usd(path: Path) -> bool:
@@ -231,6 +238,9 @@ def _read_characters(stage, frame: _Frame, label: str) -> tuple[list[_Track], li
         else:
             continue
         if track is not None:
+            saved = prim.GetCustomDataByKey(USD_NAME_KEY), prim.GetCustomDataByKey(USD_ID_KEY)
+            if all(isinstance(v, str) for v in saved):
+                track.saved = saved
             tracks.append(track)
     if not tracks:
         raise UsdImportError(f"{label}: nothing animated: no SkelRoot with an animation and "
@@ -494,7 +504,7 @@ def _quaternions(linear: np.ndarray) -> np.ndarray:
 # -- the scene ----------------------------------------------------------------------------
 def _make_scene(tracks: list[_Track], frame: _Frame, source: str) -> tuple[Scene, list[str]]:
     """The scene of ``tracks``, each skeleton with its rebuilt clip, and notes."""
-    names, ids, notes = _names_and_ids([t.name for t in tracks])
+    names, ids, notes = _saved_names_and_ids(tracks) or _names_and_ids([t.name for t in tracks])
     n = len(tracks)
     sizes = [len(t.times) for t in tracks]
     fps = np.array([_frame_rate(t.times, frame.rate) for t in tracks])
@@ -562,6 +572,22 @@ def _frame_rate(times: np.ndarray, rate: float) -> float:
         return rate
     fps = (len(times) - 1) / float(times[-1] - times[0])
     return float(f"{fps:.9g}")
+
+
+def _saved_names_and_ids(tracks: list[_Track]) -> tuple[list[str], np.ndarray, list[str]] | None:
+    """The names and ids an export kept, when every character has them and the ids are
+    distinct whole numbers within int64; else None."""
+    if not all(t.saved is not None for t in tracks):
+        return None
+    names = [t.saved[0] for t in tracks]
+    texts = [t.saved[1] for t in tracks]
+    if not all(re.fullmatch(r"-?\d{1,18}", text) for text in texts):
+        return None
+    ids = np.array([int(text) for text in texts], dtype=np.int64)
+    if len(np.unique(ids)) != len(ids):
+        return None
+    return names, ids, [f"names and ids as the export kept them ({USD_NAME_KEY}, "
+                        f"{USD_ID_KEY} in each prim's customData)"]
 
 
 def _names_and_ids(prim_names: list[str]) -> tuple[list[str], np.ndarray, list[str]]:
