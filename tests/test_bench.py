@@ -117,10 +117,20 @@ def test_gui_prints_the_gui_benchmark_figures(monkeypatch, capsys):
     import types
     calls = []
     fake = types.ModuleType("crowdcage_app.ui.bench_gui")
-    fake.run_gui_bench = lambda repeat=3: calls.append(repeat) or {"fps": 42.0, "moves": 60}
+    fake.run_gui_bench = lambda repeat=3, row="d": (calls.append((row, repeat))
+                                                   or {"scene": f"table2_{row}", "fps": 42.0})
     monkeypatch.setitem(sys.modules, "crowdcage_app.ui.bench_gui", fake)
     assert cli.main(["--gui", "--json", "--repeat", "1"]) == 0
-    assert json.loads(capsys.readouterr().out) == {"fps": 42.0, "moves": 60} and calls == [1]
+    assert json.loads(capsys.readouterr().out) == {"scene": "table2_d", "fps": 42.0}
+    assert calls == [("d", 1)]
+    # One result per row asked for.
+    calls.clear()
+    assert cli.main(["--gui", "--json", "--rows", "d,e"]) == 0
+    assert [r["scene"] for r in json.loads(capsys.readouterr().out)["rows"]] == ["table2_d",
+                                                                                "table2_e"]
+    assert calls == [("d", 3), ("e", 3)]
+    assert cli.main(["--gui", "--rows", "e"]) == 0
+    assert capsys.readouterr().out.splitlines()[0] == "scene: table2_e"
 
 
 def test_bench_scene_ties_neighbours_that_walk_side_by_side():

@@ -17,7 +17,8 @@ agent-seconds simulated per second (``--simulation SCENARIO`` for another,
 ``--simulation none`` to skip it).
 
 ``--gui`` runs the GUI benchmark instead (``crowdcage_app.ui.bench_gui``, offscreen
-Qt; loaded only then, so this module never imports Qt) and prints its figures.
+Qt; loaded only then, so this module never imports Qt) on row d, or on each of
+``--rows``, and prints its figures.
 ``--session N`` plays a long editing session of N drags + releases on each row
 instead (:mod:`crowdcage_app.bench.session`: peak memory growth and what the undo
 history holds).
@@ -38,6 +39,7 @@ from .rows import bench_row
 SAMPLE_SCENES = Path(__file__).resolve().parents[2] / "sample_scenes"
 SCENARIOS = SAMPLE_SCENES / "scenarios"
 DEFAULT_ROWS = ("a", "b", "c", "d")
+GUI_ROW = "d"       # the GUI benchmark's row unless --rows names others
 DEFAULT_REPEAT = 20
 #: Most runs of the collision figure (at r = 0.5 each takes tens of seconds: the
 #: walkers plan their pace and lanes; at 0.3 about a second).
@@ -137,20 +139,26 @@ def _collisions(radius: float, repeat: int) -> dict:
     return figures
 
 
-def run_gui(repeat: int | None, as_json: bool) -> int:
-    """The GUI benchmark, imported here only (it needs Qt); 2 if it is not available."""
+def run_gui(rows: Sequence[str], repeat: int | None, as_json: bool) -> int:
+    """The GUI benchmark on each row, imported here only (it needs Qt); 2 if it is not
+    available.  One row prints its figures; several, one block (JSON: ``{"rows": [...]}``)
+    each."""
     try:
         from ..ui.bench_gui import run_gui_bench
     except ImportError as exc:
         print(f"{PROG}: error: --gui needs crowdcage_app.ui.bench_gui and Qt, which are not "
               f"available ({exc})", file=sys.stderr)
         return 2
-    figures = run_gui_bench() if repeat is None else run_gui_bench(repeat=repeat)
+    options = {} if repeat is None else {"repeat": repeat}
+    results = []
+    for row in rows:
+        results.append(run_gui_bench(row=row, **options))
+        if not as_json:
+            for key, value in results[-1].items():
+                print(f"{key}: {value:.2f}" if isinstance(value, float) else f"{key}: {value}",
+                      flush=True)
     if as_json:
-        print(json.dumps(figures, indent=1))
-    else:
-        for key, value in figures.items():
-            print(f"{key}: {value:.2f}" if isinstance(value, float) else f"{key}: {value}")
+        print(json.dumps(results[0] if len(results) == 1 else {"rows": results}, indent=1))
     return 0
 
 
@@ -178,9 +186,9 @@ def run_session(rows: Sequence[str], gestures: int, as_json: bool) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _Parser(prog=PROG, description=__doc__.split("\n\n")[0])
-    parser.add_argument("--rows", default=",".join(DEFAULT_ROWS),
-                        help="comma-separated Table 2 rows out of a,b,c,d,e (default a,b,c,d); "
-                             "'none' for the collision figure alone")
+    parser.add_argument("--rows", default=None,
+                        help="comma-separated Table 2 rows out of a,b,c,d,e (default a,b,c,d; "
+                             "with --gui, d); 'none' for the collision figure alone")
     parser.add_argument("--repeat", type=int, default=None,
                         help=f"runs per figure, the median is reported (default {DEFAULT_REPEAT}; "
                              f"with --gui the GUI benchmark's own default)")
@@ -198,6 +206,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="instead of the rows' figures, N drags + releases on each row "
                              "(1..100000): peak memory growth and the undo history")
     args = parser.parse_args(argv)
+    if args.rows is None:
+        args.rows = GUI_ROW if args.gui else ",".join(DEFAULT_ROWS)
     rows = [] if args.rows.strip() == "none" else [r.strip() for r in args.rows.split(",")
                                                     if r.strip()]
     unknown = [r for r in rows if r not in TABLE2]
@@ -220,7 +230,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.repeat is not None and args.repeat < 1:
         parser.error(f"--repeat must be >= 1, got {args.repeat}")
     if args.gui:
-        return run_gui(args.repeat, args.json)
+        if not rows:
+            parser.error("--gui needs at least one row")
+        return run_gui(rows, args.repeat, args.json)
     if args.session is not None:
         if not 1 <= args.session <= 100_000 or not rows:
             parser.error(f"--session must be in 1..100000 with at least one row, got {args.session}")

@@ -1,7 +1,7 @@
-"""GUI benchmark: how fast a drag looks on the Table 2 (d) crowd, measured offscreen.
+"""GUI benchmark: how fast a drag looks on a Table 2 crowd, measured offscreen.
 
-:func:`run_gui_bench` opens the editor on ``samples.table2("d")`` (600 characters,
-230,600 path points), lassoes one cage around everyone and drags a boundary handle
+:func:`run_gui_bench` opens the editor on ``samples.table2(row)`` (by default row
+(d): 600 characters, 230,600 path points), lassoes one cage around everyone and drags a boundary handle
 with real mouse events sent to the spatial view every :data:`MOVE_INTERVAL_MS`, as a
 pointer moving at 60 Hz would.  It measures
 
@@ -41,8 +41,9 @@ def _app():
     return QtWidgets.QApplication.instance() or QtWidgets.QApplication([])
 
 
-def run_gui_bench(repeat: int = 3, moves: int = MOVES) -> dict:
-    """Run ``repeat`` drags of ``moves`` mouse moves each; returns the figures (ms, fps).
+def run_gui_bench(repeat: int = 3, moves: int = MOVES, row: str = "d") -> dict:
+    """Run ``repeat`` drags of ``moves`` mouse moves each on Table 2 row ``row``;
+    returns the figures (ms, fps).
 
     Returns
     -------
@@ -59,7 +60,7 @@ def run_gui_bench(repeat: int = 3, moves: int = MOVES) -> dict:
     from ..scene.samples import TABLE2, table2
     from .main_window import MainWindow
 
-    scene = table2("d")
+    scene = table2(row)
     with tempfile.TemporaryDirectory() as state:
         window = MainWindow(scene, None, state=Path(state))
         errors: list[str] = []
@@ -85,8 +86,8 @@ def run_gui_bench(repeat: int = 3, moves: int = MOVES) -> dict:
         window.close()
         app.processEvents()
     QtCore.QCoreApplication.processEvents()
-    return {"scene": "table2_d", "points": scene.n_points,
-            "cage_vertices": TABLE2["d"]["cage_vertices"], "repeat": repeat, "moves": moves,
+    return {"scene": f"table2_{row}", "points": scene.n_points,
+            "cage_vertices": TABLE2[row]["cage_vertices"], "repeat": repeat, "moves": moves,
             **{key: _median(r[key] for r in runs)
                for key in ("latency_ms", "latency_p90_ms", "live_latency_ms",
                            "live_latency_p90_ms", "fps", "release_ms")},
