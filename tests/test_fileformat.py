@@ -160,7 +160,7 @@ def test_save_that_fails_midway_keeps_the_old_file_and_no_temporary(tmp_path, mo
     save_scene(simple_scene(3, 5), path)
     before = path.read_bytes()
     calls = {"n": 0}
-    real = np.lib.format.write_array
+    real = fileformat._write_npy
 
     def failing(*args, **kwargs):
         calls["n"] += 1
@@ -168,7 +168,7 @@ def test_save_that_fails_midway_keeps_the_old_file_and_no_temporary(tmp_path, mo
             raise RuntimeError("simulated crash mid-save")
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(fileformat.np.lib.format, "write_array", failing)
+    monkeypatch.setattr(fileformat, "_write_npy", failing)
     with pytest.raises(RuntimeError, match="simulated crash"):
         save_scene(simple_scene(10, 50), path)
     assert path.read_bytes() == before

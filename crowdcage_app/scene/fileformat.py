@@ -186,7 +186,16 @@ def _write_zip(fh, manifest: dict, arrays: dict[str, np.ndarray]) -> None:
                     json.dumps(manifest, indent=1, allow_nan=False))
         for name, arr in arrays.items():
             with zf.open(zipfile.ZipInfo(name, _ZIP_DATE), "w", force_zip64=True) as out:
-                np.lib.format.write_array(out, np.ascontiguousarray(arr), allow_pickle=False)
+                _write_npy(out, arr)
+
+
+def _write_npy(out, arr: np.ndarray) -> None:
+    """``arr`` in ``.npy`` form, the bytes ``np.save`` writes: its header, then its data
+    in one write of the array's own memory (``write_array`` copies it in 16 MiB pieces
+    into a stream that is not a file)."""
+    arr = np.ascontiguousarray(arr)
+    np.lib.format.write_array_header_1_0(out, np.lib.format.header_data_from_array_1_0(arr))
+    out.write(memoryview(arr.reshape(-1).view(np.uint8)))
 
 
 # -- loading --------------------------------------------------------------------------
