@@ -43,6 +43,7 @@ def open_analysis(window, qtbot, voronoi=False):
         QTest.mouseClick(window.analysis.widget.voronoi, QtCore.Qt.MouseButton.LeftButton)
         assert not window.analysis.widget.voronoi.isChecked()
     measured(window, qtbot)
+    assert "cannot measure" not in window.analysis.widget.status.text()   # a cancel is no error
     return window.analysis
 
 

@@ -18,31 +18,14 @@ import pyqtgraph as pg
 from PySide6 import QtCore, QtWidgets
 
 from ..analysis.geometry import default_area, default_line
-from ..analysis.measure import AnalysisCancelled, Measurement, measure_scene
-from ..scene.model import Scene, SceneError
+from ..analysis.measure import Measurement, measure_scene
+from ..scene.model import Scene
 from .analysis_dock import AnalysisDock
+from .jobs import Worker
 from .style import LABEL_RGB, MEASURE_AREA_RGB, MEASURE_LINE_RGB, measure_pen
 
 #: How often the dock shows the running measurement's progress.
 PROGRESS_MS = 100
-
-
-class _Worker(QtCore.QThread):
-    def __init__(self, fn: Callable[[], Measurement], parent: QtCore.QObject) -> None:
-        super().__init__(parent)
-        self.fn = fn
-        self.result: Measurement | None = None
-        self.error: str | None = None
-
-    def run(self) -> None:  # noqa: D102 - QThread entry point
-        try:
-            self.result = self.fn()
-        except AnalysisCancelled:
-            pass
-        except SceneError as exc:
-            self.error = str(exc)
-        except Exception as exc:  # noqa: BLE001 - shown in the dock, never lost in a thread
-            self.error = f"internal error ({type(exc).__name__}: {exc})"
 
 
 class AnalysisPanel(QtCore.QObject):
@@ -59,7 +42,7 @@ class AnalysisPanel(QtCore.QObject):
         self.area_roi: pg.PolyLineROI | None = None
         self.line_roi: pg.LineSegmentROI | None = None
         self.measurement: Measurement | None = None
-        self._worker: _Worker | None = None
+        self._worker: Worker | None = None
         self._again = False
         self._cancel = False
         self._progress: tuple[int, int] | None = None
@@ -194,7 +177,7 @@ class AnalysisPanel(QtCore.QObject):
             return measure_scene(scene, area, line, voronoi=voronoi, progress=self._report,
                                  cancelled=lambda: self._cancel)
 
-        self._worker = _Worker(measure, self)
+        self._worker = Worker(measure, self)
         self._worker.finished.connect(self._finished)
         self.widget.set_running(True)
         self._timer.start()
@@ -213,7 +196,7 @@ class AnalysisPanel(QtCore.QObject):
         worker.deleteLater()
         self._timer.stop()
         self.widget.set_running(False)
-        if worker.error is not None:
+        if worker.error is not None and not self._cancel:   # cancelled: no error to show
             self.widget.show_error(f"cannot measure: {worker.error}")
         elif worker.result is not None:
             self.measurement = worker.result

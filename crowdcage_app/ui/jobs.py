@@ -28,7 +28,10 @@ PROGRESS_MS = 100
 PROGRESS_STEPS = 1000
 
 
-class _Worker(QtCore.QThread):
+class Worker(QtCore.QThread):
+    """Runs ``fn()`` once on its own thread; afterwards ``result`` holds what it returned,
+    or ``error`` one line: a :class:`SceneError`'s message, or an internal error."""
+
     def __init__(self, fn: Callable[[], Any], parent: QtCore.QObject) -> None:
         super().__init__(parent)
         self.fn = fn
@@ -58,7 +61,7 @@ class JobRunner(QtCore.QObject):
     def __init__(self, window: QtWidgets.QWidget) -> None:
         super().__init__(window)
         self.window = window
-        self._worker: _Worker | None = None
+        self._worker: Worker | None = None
         self._dialog: QtWidgets.QProgressDialog | None = None
         self._cancelled = False
         self._callbacks: tuple = ()
@@ -85,7 +88,7 @@ class JobRunner(QtCore.QObject):
         self._cancelled = False
         self._progress = None
         self._callbacks = (done, failed, cancelled)
-        self._worker = _Worker(fn, self)
+        self._worker = Worker(fn, self)
         self._worker.finished.connect(self._finished)
         dialog = QtWidgets.QProgressDialog(label, "Cancel", 0, 0, self.window)
         dialog.setWindowTitle("CrowdCage")
