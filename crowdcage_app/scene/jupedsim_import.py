@@ -4,9 +4,10 @@ The file is SQLite: ``trajectory_data (frame, id, pos_x, pos_y, ori_x, ori_y)``,
 ``metadata (key, value)`` with ``fps``, and ``geometry (hash, wkt)`` holding the walkable
 area as WKT.  Each agent ``id`` becomes a character of that id (named ``str(id)``) with
 its rows in frame order at ``frame / fps`` seconds, positions as stored; holes of the
-walkable area become obstacles, and its outline becomes walls (a 0.2 m band outside
-each outer edge), so that collision avoidance keeps characters inside.  Nothing but the
-standard library's ``sqlite3`` is needed to read it.
+walkable area become obstacles, and its outline becomes walls (bands of
+:data:`.obstacle_io.WALL` outside each outer edge, :func:`.obstacle_io.walkable_obstacles`),
+so that collision avoidance keeps characters inside.  Nothing but the standard library's
+``sqlite3`` is needed to read it.
 
 Every error is one line naming the file and what is wrong.
 """
@@ -19,14 +20,14 @@ from pathlib import Path
 import numpy as np
 import shapely
 
+from .limits import InputError
 from .model import Obstacles, Scene, SceneError
+from .obstacle_io import walkable_obstacles
 
 #: The first bytes of every SQLite 3 file.
 SQLITE_HEADER = b"SQLite format 3\x00"
 #: The most trajectory rows read (about 1 GB of float64 positions).
 MAX_ROWS = 50_000_000
-#: Thickness of the walls along the walkable area's outline (metres).
-WALL = 0.2
 
 
 class JuPedSimError(SceneError):
@@ -132,24 +133,10 @@ def _geometry(con: sqlite3.Connection, label: str) -> tuple[str | None, Obstacle
         area = shapely.from_wkt(rows[0][0])
     except shapely.errors.ShapelyError as exc:
         raise JuPedSimError(f"{label}: the geometry is not valid WKT ({exc})") from None
-    parts = list(getattr(area, "geoms", [area]))
-    if not parts or not all(isinstance(p, shapely.Polygon) for p in parts):
-        raise JuPedSimError(f"{label}: the geometry is a {area.geom_type}, not a polygon")
-    polygons = []
-    for part in parts:
-        for hole in part.interiors:
-            polygons.append(np.asarray(hole.coords)[:-1])
-        ring = np.asarray(part.exterior.coords)
-        # A band outside each outer edge: out is to the right of a counter-clockwise ring.
-        ccw = shapely.LinearRing(ring).is_ccw
-        for a, b in zip(ring[:-1], ring[1:]):
-            edge = b - a
-            length = float(np.hypot(*edge))
-            if length == 0:
-                continue
-            right = np.array([edge[1], -edge[0]]) / length
-            out = right if ccw else -right
-            polygons.append(np.array([a, b, b + WALL * out, a + WALL * out]))
-    notes.append(f"{sum(len(p.interiors) for p in parts)} obstacles and the walkable outline "
-                 f"as walls")
+    try:
+        polygons = walkable_obstacles(area, f"{label} walkable area")
+    except InputError as exc:
+        raise JuPedSimError(str(exc)) from None
+    holes = int(shapely.get_num_interior_rings(shapely.get_parts(area)).sum())
+    notes.append(f"{holes} obstacles and the walkable outline as walls")
     return area.wkt, Obstacles.from_polygons(polygons), notes
