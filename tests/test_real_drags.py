@@ -271,7 +271,7 @@ def test_script_ops_and_the_file_keep_the_setting(scenes, tmp_path):
     path = tmp_path / "relaxed.crowd"
     save_scene(scene, path)
     assert load_scene(path).cages[0].params["boundary_interactions"] == "relax"
-    with pytest.raises(ScriptError, match=r"op 1 \(set_cage\): boundary_interactions: 'x'"):
+    with pytest.raises(ScriptError, match=r"op 1 \(set_cage\): boundary_interactions: must be one of keep, relax, carry, got 'x'"):
         run_script(EditSession(scenes("zara02")), [
             {"op": "lasso", "id": "c1", "polygon": polygon},
             {"op": "set_cage", "cage": "c1", "boundary_interactions": "x"}])

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..scene.model import Cage, Scene
+from ..scene.model import Cage, Obstacles, Scene
 from .history import Command
 
 
@@ -163,3 +163,95 @@ class ReplacePaths(Command):
 
     def undo(self, scene: Scene) -> None:
         self._set(scene, self.before, None if self.cages is None else self.cages[0])
+
+
+class ChangeFrames(Command):
+    """New values of some frames' points and/or times, and a new cage list: one step.
+
+    As :class:`MoveCagePoints`, the step holds one copy of the values (the ones the
+    scene does not have) and swaps them with the scene's on every do and undo.
+
+    Parameters
+    ----------
+    label : str
+    indices : (k,) int64
+        The frames (rows of ``scene.points`` / ``scene.times``).
+    values : dict
+        ``{"points": (k, 2) float64, "times": (k,) float64}``, either or both: after.
+    cages : (list of Cage, list of Cage)
+        The cage list before and after.
+    """
+
+    def __init__(self, label: str, indices: np.ndarray, values: dict[str, np.ndarray],
+                 cages: tuple[list[Cage], list[Cage]]) -> None:
+        self.label, self.indices = label, indices
+        self.held = {name: np.array(value, dtype=np.float64) for name, value in values.items()}
+        self.cages = (list(cages[0]), list(cages[1]))
+
+    def _swap(self, scene: Scene, cages: list[Cage]) -> None:
+        for name, held in self.held.items():
+            values = getattr(scene, name)
+            current = values[self.indices]       # a copy: fancy indexing
+            values[self.indices] = held
+            self.held[name] = current
+        scene.cages = list(cages)
+        for name in self.held:
+            scene.notify(name)
+        scene.notify("cages")
+
+    def do(self, scene: Scene) -> None:
+        self._swap(scene, self.cages[1])
+
+    def undo(self, scene: Scene) -> None:
+        self._swap(scene, self.cages[0])
+
+
+#: The scene fields a change of its characters replaces (:class:`ReplaceCharacters`).
+CHARACTER_FIELDS = ("names", "ids", "fps", "offsets", "points", "times", "spatial", "temporal",
+                    "obstacles", "clips", "clip_index", "clip_phase", "cages", "track_rows")
+
+
+class ReplaceCharacters(Command):
+    """Characters added, removed or joined (paste, insert, delete, stitch), obstacles
+    changed: the scene's character fields before and after, swapped as values.
+
+    Parameters
+    ----------
+    label : str
+    before, after : Scene
+        ``after`` is a scene whose :data:`CHARACTER_FIELDS` the command sets; ``before``
+        the scene as it is (its fields are taken, not copied: the scene's arrays are
+        replaced by ``after``'s, never changed in place, while this step is done).
+    """
+
+    def __init__(self, label: str, before: Scene, after: Scene) -> None:
+        self.label = label
+        self.before = {name: getattr(before, name) for name in CHARACTER_FIELDS}
+        self.after = {name: getattr(after, name) for name in CHARACTER_FIELDS}
+
+    @staticmethod
+    def _set(scene: Scene, values: dict) -> None:
+        for name, value in values.items():
+            setattr(scene, name, list(value) if isinstance(value, list) else value)
+        scene.notify("characters")
+
+    def do(self, scene: Scene) -> None:
+        self._set(scene, self.after)
+
+    def undo(self, scene: Scene) -> None:
+        self._set(scene, self.before)
+
+
+class ReplaceObstacles(Command):
+    """The scene's obstacles before and after (values: never changed in place)."""
+
+    def __init__(self, label: str, before: Obstacles, after: Obstacles) -> None:
+        self.label, self.before, self.after = label, before, after
+
+    def do(self, scene: Scene) -> None:
+        scene.obstacles = self.after
+        scene.notify("obstacles")
+
+    def undo(self, scene: Scene) -> None:
+        scene.obstacles = self.before
+        scene.notify("obstacles")

@@ -1,8 +1,9 @@
 """Edit scripts: a JSON list of operations applied through :class:`EditSession`.
 
 ``{"ops": [{"op": "lasso", "id": "c1", "polygon": [[0, 0], [10, 0], [10, 5]]}, ...]}``;
-the operations and their fields are listed in :data:`OPS` and in the README.  Fields
-not listed are ignored, so scripts may carry notes.  The first failing operation stops
+the operations and their fields are those of the registry
+(:data:`crowdcage_app.edit.registry.OPS`), listed in the README.  Fields an op does not
+know are ignored, so scripts may carry notes.  The first failing operation stops
 the run with a :class:`ScriptError` naming its index; the caller then writes nothing.
 """
 
@@ -19,32 +20,12 @@ from ..scene.limits import InputError, json_loads
 from ..scene.model import SceneError
 from ..scene.validate import validate
 from . import quality
+from .registry import operations
 from .session import EditSession
 
 
 class ScriptError(SceneError):
     """An edit script is malformed or one of its operations failed."""
-
-
-# op name -> (required fields, optional fields)
-OPS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
-    "lasso": (("polygon",), ("id", "space", "margin", "max_vertices", "boundary_interactions")),
-    "drag": (("cage", "handles"), ("pins", "model")),
-    "release": (("cage",), ()),
-    "cut": (("cage", "line"), ("ids",)),
-    "merge": (("cages",), ("id",)),
-    "append": (("cage", "polygon"), ()),
-    "crop": (("cage", "polygon"), ()),
-    "convert": (("cage",), ("id",)),
-    "sort_tracks": (("key",), ("angle", "cage", "order")),
-    "delete": (("cage",), ()),
-    "set_cage": (("cage", "boundary_interactions"), ()),
-    "avoid_collisions": ((), ("radius", "max_iterations", "obstacles_only", "strategy",
-                              "max_push", "wait_cost")),
-    "resolve_overlap": (("cages",), ("radius", "keep", "strategy")),
-    "undo": ((), ()),
-    "redo": ((), ()),
-}
 
 
 def load_script(path: str | Path) -> list[dict[str, Any]]:
@@ -67,57 +48,13 @@ def check_script(data: Any) -> list[dict[str, Any]]:
     for k, op in enumerate(data["ops"]):
         if not isinstance(op, dict) or not isinstance(op.get("op"), str):
             raise ScriptError(f'op {k}: expected an object with a string field "op"')
-        if op["op"] not in OPS:
-            raise ScriptError(f"op {k}: unknown op {op['op']!r} (known: {', '.join(OPS)})")
-        missing = [f for f in OPS[op["op"]][0] if f not in op]
+        ops = operations()
+        if op["op"] not in ops:
+            raise ScriptError(f"op {k}: unknown op {op['op']!r} (known: {', '.join(ops)})")
+        missing = [f for f in ops[op["op"]].required if f not in op]
         if missing:
             raise ScriptError(f"op {k} ({op['op']}): missing field {missing[0]!r}")
     return data["ops"]
-
-
-def _apply(session: EditSession, op: dict[str, Any]) -> Any:
-    name = op["op"]
-    if name == "lasso":
-        return session.lasso(op["polygon"], space=op.get("space", "spatial"),
-                             margin=op.get("margin"), max_vertices=op.get("max_vertices"),
-                             cage_id=op.get("id"),
-                             boundary_interactions=op.get("boundary_interactions"))
-    if name == "drag":
-        return session.drag(op["cage"], op["handles"], op.get("pins", ()),
-                            model=op.get("model"))
-    if name == "release":
-        return session.release(op["cage"])
-    if name == "cut":
-        return list(session.cut(op["cage"], op["line"], op.get("ids")))
-    if name == "merge":
-        cages = op["cages"]
-        if not isinstance(cages, list) or len(cages) != 2:
-            raise ScriptError('"cages" must list exactly two cage ids')
-        return session.merge(cages[0], cages[1], op.get("id"))
-    if name == "append":
-        return session.append(op["cage"], op["polygon"])
-    if name == "crop":
-        return session.crop(op["cage"], op["polygon"])
-    if name == "convert":
-        return session.convert(op["cage"], op.get("id"))
-    if name == "sort_tracks":
-        return session.sort_tracks(op["key"], angle=op.get("angle"), cage=op.get("cage"),
-                                   order=op.get("order"))
-    if name == "delete":
-        return session.delete_cage(op["cage"])
-    if name == "set_cage":
-        return session.set_cage(op["cage"], op["boundary_interactions"])
-    if name == "avoid_collisions":
-        return session.avoid_collisions(radius=op.get("radius"),
-                                        max_iterations=op.get("max_iterations"),
-                                        obstacles_only=bool(op.get("obstacles_only", False)),
-                                        strategy=op.get("strategy"),
-                                        max_push=op.get("max_push"),
-                                        wait_cost=op.get("wait_cost"))
-    if name == "resolve_overlap":
-        return session.resolve_overlap(op["cages"], radius=op.get("radius"),
-                                       keep=op.get("keep", "original"), strategy=op.get("strategy"))
-    return session.undo() if name == "undo" else session.redo()
 
 
 def quality_figures(session: EditSession) -> dict[str, Any]:
@@ -158,7 +95,7 @@ def run_script(session: EditSession, ops: list[dict[str, Any]],
     for k, op in enumerate(ops):
         start = time.perf_counter()
         try:
-            result = _apply(session, op)
+            result = operations()[op["op"]].run(session, op)
             _check_after(session, op)
         except SceneError as exc:
             raise ScriptError(f"op {k} ({op['op']}): {exc}") from None

@@ -86,8 +86,9 @@ class Prepared:
 
     Attributes
     ----------
-    command : Command
-        What :meth:`EditSession.commit` pushes on the history.
+    command : Command or None
+        What :meth:`EditSession.commit` pushes on the history; None when the edit
+        finds nothing to change (no undo step).
     result : Any
         What the edit returns once committed (a new cage id, a report...).
     revision : int
@@ -97,7 +98,7 @@ class Prepared:
         Committing closes an open drag gesture (the edit moves points or cages).
     """
 
-    command: Command
+    command: Command | None
     result: Any
     revision: int
     ends_drag: bool = True
@@ -138,6 +139,9 @@ class EditSession:
         self.history = History(scene, self.params.history_steps,
                                int(self.params.history_mb * 2**20))
         self._gesture: Gesture | None = None
+        #: What the ``copy`` op copied: ``(characters, centroid)``, a scene of the
+        #: enclosed parts of the paths and the (2,) point a paste turns them about.
+        self.clipboard: tuple[Scene, np.ndarray] | None = None
 
     # -- look-ups -----------------------------------------------------------------------
     def cage(self, cage_id: str) -> Cage:
@@ -177,7 +181,7 @@ class EditSession:
             k += 1
         return f"{prefix}{k}"
 
-    def _check_new_id(self, cage_id: str | None, free: Sequence[str] = ()) -> str:
+    def check_new_id(self, cage_id: str | None, free: Sequence[str] = ()) -> str:
         if cage_id is None:
             return self.new_id()
         if not isinstance(cage_id, str) or not cage_id:
@@ -201,6 +205,8 @@ class EditSession:
         EditError
             The scene changed since the edit was prepared; nothing is done.
         """
+        if prepared.command is None:       # nothing to change: no undo step
+            return prepared.result
         if prepared.revision != self.scene.revision:
             raise EditError(f"{prepared.command.label}: the scene changed while it was being "
                             f"computed; nothing done")
@@ -227,7 +233,7 @@ class EditSession:
                       boundary_interactions: str | None = None) -> Prepared:
         """:meth:`lasso`, computed and not applied."""
         revision = self.scene.revision
-        cage_id = self._check_new_id(cage_id)
+        cage_id = self.check_new_id(cage_id)
         params = self.params.cage_params(space, margin, max_vertices)
         if space == "spatial":
             params["boundary_interactions"] = (boundary_interactions if boundary_interactions
@@ -249,8 +255,7 @@ class EditSession:
         ``relax`` change only the setting, so switching away from ``carry`` keeps the
         frames it added.  One undo step; none when the cage has the setting already.
         """
-        if self.cage(cage_id).boundary_interactions != boundary_interactions:
-            self.commit(self.prepare_set_cage(cage_id, boundary_interactions))
+        self.commit(self.prepare_set_cage(cage_id, boundary_interactions))
 
     def prepare_set_cage(self, cage_id: str, boundary_interactions: str) -> Prepared:
         """:meth:`set_cage`, computed and not applied."""
@@ -262,6 +267,8 @@ class EditSession:
         if boundary_interactions not in Cage.BOUNDARY_INTERACTIONS:
             raise CageError(f"boundary_interactions: {boundary_interactions!r} is not one of "
                             f"{', '.join(Cage.BOUNDARY_INTERACTIONS)}")
+        if cage.boundary_interactions == boundary_interactions:
+            return Prepared(None, None, revision, ends_drag=False)
         params = cage_params("spatial", base=cage.params,
                              boundary_interactions=boundary_interactions)
         changed = dataclasses.replace(cage, params=params)
@@ -285,7 +292,7 @@ class EditSession:
                                inter.b, inter.j, free)
         if not len(extra):
             return cage
-        return self._rebuilt(cage, np.union1d(cage.point_indices, extra), self.scene.points,
+        return self.rebuilt(cage, np.union1d(cage.point_indices, extra), self.scene.points,
                              self.scene.times)
 
     def cut(self, cage_id: str, polyline: Any, ids: Sequence[str] | None = None) -> tuple[str, str]:
@@ -297,8 +304,8 @@ class EditSession:
         """:meth:`cut`, computed and not applied."""
         revision = self.scene.revision
         cage = self.cage(cage_id)
-        a = self._check_new_id(ids[0] if ids else None, free=(cage_id,))
-        b = self._check_new_id(ids[1] if ids else self.new_id(also_used=(a,)), free=(cage_id,))
+        a = self.check_new_id(ids[0] if ids else None, free=(cage_id,))
+        b = self.check_new_id(ids[1] if ids else self.new_id(also_used=(a,)), free=(cage_id,))
         if a == b:
             raise CageError(f"cut needs two different ids, got {a!r} twice")
         first, second = cage_ops.cut(cage, np.asarray(polyline, dtype=np.float64),
@@ -315,7 +322,7 @@ class EditSession:
         if a == b:
             raise CageError(f"cannot merge cage {a!r} with itself")
         first, second = self.cage(a), self.cage(b)
-        new = self._check_new_id(cage_id, free=(a, b))
+        new = self.check_new_id(cage_id, free=(a, b))
         merged = cage_ops.merge(first, second, self.cage_locations(first), self.scene.offsets,
                                 new_id=new)
         return self._replacing(revision, "merge", (a, b), [merged], new)
@@ -353,7 +360,7 @@ class EditSession:
         """:meth:`convert`, computed and not applied."""
         revision = self.scene.revision
         cage = self.cage(cage_id)
-        new = self._check_new_id(new_id, free=(cage_id,))
+        new = self.check_new_id(new_id, free=(cage_id,))
         target = "temporal" if cage.space == "spatial" else "spatial"
         params = self.params.cage_params(target)
         if target == "spatial":
@@ -363,11 +370,15 @@ class EditSession:
 
     def delete_cage(self, cage_id: str) -> None:
         """Remove a cage (its points stay where they are)."""
+        self.commit(self.prepare_delete_cage(cage_id))
+
+    def prepare_delete_cage(self, cage_id: str) -> Prepared:
+        """:meth:`delete_cage`, computed and not applied."""
         self.cage(cage_id)
-        self.commit(self._replacing(self.scene.revision, "delete cage", (cage_id,), []))
+        return self._replacing(self.scene.revision, "delete cage", (cage_id,), [])
 
     def sort_tracks(self, key: str, *, angle: float | None = None, cage: str | None = None,
-                    order: Sequence[int] | None = None) -> None:
+                    order: Sequence[int] | None = None) -> list[str]:
         """Re-order the time tracks by ``key`` (id, x, y, axis, timing or explicit).
 
         Temporal cages follow their tracks (one undo step with the new order): a cage
@@ -380,6 +391,13 @@ class EditSession:
         list of str
             The ids of the cages made anew.
         """
+        return self.commit(self.prepare_sort_tracks(key, angle=angle, cage=cage, order=order))
+
+    def prepare_sort_tracks(self, key: str, *, angle: float | None = None,
+                            cage: str | None = None, order: Sequence[int] | None = None
+                            ) -> Prepared:
+        """:meth:`sort_tracks`, computed and not applied."""
+        revision = self.scene.revision
         rows = track_order(self.scene, key, angle=angle,
                            cage=self.cage(cage) if cage is not None else None, order=order)
         cages, remade = [], []
@@ -388,10 +406,10 @@ class EditSession:
             cages.append(moved)
             if made:
                 remade.append(c.id)
-        if any(a is not b for a, b in zip(cages, self.scene.cages)):
-            self._gesture = None
-        self.history.push(ReplaceTrackRows(self.scene.track_rows, rows, self.scene.cages, cages))
-        return remade
+        # A temporal cage that moved ends an open drag on it (the gesture holds the old one).
+        moved = any(a is not b for a, b in zip(cages, self.scene.cages))
+        return Prepared(ReplaceTrackRows(self.scene.track_rows, rows, self.scene.cages, cages),
+                        remade, revision, ends_drag=moved)
 
     # -- dragging -----------------------------------------------------------------------
     def begin_drag(self, cage_id: str, handles: Sequence[dict],
@@ -568,7 +586,7 @@ class EditSession:
             self.params.collision_max_push if max_push is None else max_push,
             self.params.collision_wait_cost if wait_cost is None else wait_cost)
         stale = set(report["stale_cages"])
-        after = [self._rebuilt(c, c.point_indices, points, times) if c.id in stale else c
+        after = [self.rebuilt(c, c.point_indices, points, times) if c.id in stale else c
                  for c in scene.cages]
         command = ReplacePaths("avoid collisions", (scene.points, scene.times), (points, times),
                                cages=(scene.cages, after))
@@ -607,27 +625,29 @@ class EditSession:
             new_id = self.new_id()
             report["cages"]["id"] = new_id
             after = ([c for c in scene.cages if c.id not in ids]
-                     + [self._rebuilt(first, index, points, times, new_id)])
+                     + [self.rebuilt(first, index, points, times, new_id)])
         else:
-            after = [self._rebuilt(c, c.point_indices, points, times) if c.id in ids else c
+            after = [self.rebuilt(c, c.point_indices, points, times) if c.id in ids else c
                      for c in scene.cages]
         command = ReplacePaths("resolve overlap", (scene.points, scene.times), (points, times),
                                cages=(scene.cages, after))
         return Prepared(command, report, revision)
 
-    def _rebuilt(self, cage: Cage, point_indices: np.ndarray, points: np.ndarray,
-                 times: np.ndarray, cage_id: str | None = None,
-                 rows: np.ndarray | None = None) -> Cage:
+    def rebuilt(self, cage: Cage, point_indices: np.ndarray, points: np.ndarray,
+                times: np.ndarray, cage_id: str | None = None,
+                rows: np.ndarray | None = None, offsets: np.ndarray | None = None) -> Cage:
         """``cage`` made anew (same space and parameters) around moved points or times;
-        a temporal cage at its own rows, or at ``rows (N,)``."""
+        a temporal cage at its own rows, or at ``rows (N,)``; ``offsets (N + 1,)`` of
+        ``points`` when the characters are not the scene's (an op that joins them)."""
         temporal = cage.space == "temporal"
+        offsets = self.scene.offsets if offsets is None else offsets
         rows = cage.rows if rows is None else np.asarray(rows, dtype=np.float64)
-        where = track_locations(times, self.scene.offsets, rows) if temporal else points
+        where = track_locations(times, offsets, rows) if temporal else points
         params = {k: v for k, v in cage.params.items()
                   if k in ("margin", "max_vertices", "concavity", "scale", "padding_depth",
                            "boundary_interactions")}
         return make_cage(cage.id if cage_id is None else cage_id, cage.space, where,
-                         point_indices, offsets=self.scene.offsets,
+                         point_indices, offsets=offsets,
                          rows=rows if temporal else None, **params)
 
     def _at_rows(self, cage: Cage, rows: np.ndarray) -> tuple[Cage, bool]:
@@ -654,8 +674,22 @@ class EditSession:
                 moved = dataclasses.replace(moved, rest=rest, mvc=mean_value_coordinates(
                     rest / scale, moved.boundary / scale))
             return moved, False
-        return self._rebuilt(cage, cage.point_indices, self.scene.points, self.scene.times,
+        return self.rebuilt(cage, cage.point_indices, self.scene.points, self.scene.times,
                              rows=new_rows), True
+
+    # -- operations by name ------------------------------------------------------------------
+    def run(self, op: str, **fields: Any) -> Any:
+        """Apply the registered operation ``op`` (:mod:`.registry`) with its script fields.
+
+        ``session.run("transform", cage="c1", rotate=30)`` is the script op
+        ``{"op": "transform", "cage": "c1", "rotate": 30}``: one undo step.
+        """
+        from .registry import operations
+
+        spec = operations().get(op)
+        if spec is None:
+            raise EditError(f"unknown op {op!r} (known: {', '.join(operations())})")
+        return spec.run(self, fields)
 
     # -- history ------------------------------------------------------------------------
     def apply_history_budget(self) -> None:

@@ -1,5 +1,7 @@
 """The one registry of the editor's actions: menus, the toolbar and shortcuts come from it.
 
+The edit operations' entries (text, keys, tip) come from the op registry
+(:mod:`crowdcage_app.edit.registry`, :func:`op_action`); this list only places them.
 Each :class:`ActionSpec` names a handler; :class:`Actions` makes one ``QAction`` per
 spec, connects it, and builds the menu bar and the toolbar from the same list, so a
 shortcut or a tooltip is written once.  Actions in a ``group`` are checkable and
@@ -12,6 +14,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 from PySide6 import QtGui, QtWidgets
+
+from ..edit.registry import menu_entry
 
 _Std = QtGui.QKeySequence.StandardKey
 
@@ -51,6 +55,26 @@ class ActionSpec:
     toolbar: bool = False
     separator: bool = False
     submenu: str | None = None
+
+
+def op_action(name: str, separator: bool = False) -> ActionSpec:
+    """The action of the op registry's menu entry ``name`` (its handler runs the op)."""
+    _, entry = menu_entry(name)
+    return ActionSpec(entry.name, entry.text, entry.menu, entry.keys, entry.tip,
+                      toolbar=entry.toolbar, separator=separator, submenu=entry.submenu)
+
+
+def op_actions() -> tuple[str, ...]:
+    """Names of the actions that run an op registry's menu entry."""
+    return tuple(spec.name for spec in ACTIONS if _is_op(spec.name))
+
+
+def _is_op(name: str) -> bool:
+    try:
+        menu_entry(name)
+    except KeyError:
+        return False
+    return True
 
 
 MENUS = ("&File", "&Edit", "&Tools", "&Cage", "T&racks", "&View")
@@ -93,12 +117,8 @@ ACTIONS: tuple[ActionSpec, ...] = (
     ActionSpec("tool_pin", "&Pin", "&Tools", ("P",),
                "Click a handle to pin or unpin it; click inside a cage to add a point handle",
                group="tool", toolbar=True),
-    ActionSpec("merge", "&Merge", "&Cage", ("M",), "Merge the two selected cages",
-               toolbar=True, separator=True),
-    ActionSpec("convert", "Convert Space / &Time", "&Cage", ("T",),
-               "Turn the selected cage into a temporal one, or back", toolbar=True),
-    ActionSpec("delete", "&Delete Cage", "&Cage", (_Std.Delete,),
-               "Remove the selected cages (the paths stay)", toolbar=True),
+    op_action("merge", separator=True), op_action("convert"), op_action("delete"),
+    op_action("transform", separator=True), op_action("retime"),
     ActionSpec("interactions_keep", "&Keep (Pin the Inside Side)", "&Cage", (),
                "Drags of the selected cage (of new cages if none is selected) keep "
                "interactions its boundary cuts by pinning their inside side (the paper)",
@@ -111,25 +131,11 @@ ACTIONS: tuple[ActionSpec, ...] = (
                "Take the outside partners' interacting frames into the selected cage (new "
                "cages if none is selected), so that groups move together",
                group="boundary_interactions", submenu="&Boundary Interactions"),
-    ActionSpec("resolve", "&Resolve Collisions", "&Cage", (),
-               "Push colliding characters apart and out of obstacles (section 6), radius "
-               "from the parameters panel",
-               separator=True),
-    ActionSpec("overlap_keep", "Resolve &Overlap (Keep Cages)", "&Cage", (),
-               "Part the characters of the selected cages laid over each other; rebuild "
-               "the cages around them"),
-    ActionSpec("overlap_merge", "Resolve Overlap (Merge &Into One Cage)", "&Cage", (),
-               "Part the characters of the selected cages laid over each other; one new "
-               "cage around all of them"),
+    op_action("resolve", separator=True), op_action("overlap_keep"), op_action("overlap_merge"),
     ActionSpec("auto_resolve", "Resolve Collisions After Each &Release", "&Cage", (),
                "Run Resolve Collisions each time a dragged cage is released (its own "
                "undo step)", checkable=True),
-    ActionSpec("sort_id", "by &Id", "T&racks", (), "Sort the tracks by character id",
-               submenu="&Sort Tracks"),
-    ActionSpec("sort_x", "by &x", "T&racks", (), "Sort by x at the first frame",
-               submenu="&Sort Tracks"),
-    ActionSpec("sort_y", "by &y", "T&racks", (), "Sort by y at the first frame",
-               submenu="&Sort Tracks"),
+    op_action("sort_id"), op_action("sort_x"), op_action("sort_y"),
     ActionSpec("sort_axis", "along an &Axis...", "T&racks", (),
                "Sort by the position along a direction you give", submenu="&Sort Tracks"),
     ActionSpec("sort_timing", "by &Timing", "T&racks", (),

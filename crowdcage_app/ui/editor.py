@@ -2,11 +2,12 @@
 
 The :class:`Editor` turns gestures and actions into :class:`EditSession` calls and
 redraws both views when the scene announces a change; it never changes the scene
-itself.  Cage operations that build cages (lasso, append, crop, cut, merge, convert)
-and collision avoidance are prepared as jobs off the UI thread (:mod:`.jobs`,
-``session.prepare_*``, which change nothing) and committed on it; a cancelled one is
-dropped, so the scene and the undo/redo history stay as they were.  Cheap edits
-(delete, sort, undo) run at once.  Failures reach :attr:`Editor.error` as a title and
+itself.  Every edit is a registered op (:mod:`crowdcage_app.edit.registry`): the tools
+and menu entries fill in its fields and :meth:`Editor.run_op` runs it.  Ops that build
+cages or move many points are prepared as jobs off the UI thread (:mod:`.jobs`; a
+prepare changes nothing) and committed on it; a cancelled one is dropped, so the scene
+and the undo/redo history stay as they were.  Cheap edits (delete, sort, undo) run at
+once.  Failures reach :attr:`Editor.error` as a title and
 the session's one-line reason; the scene is then unchanged.
 """
 
@@ -18,7 +19,7 @@ from typing import Any
 import numpy as np
 from PySide6 import QtCore
 
-from ..edit.collision_edit import summary as collision_summary
+from ..edit.registry import menu_entry, operations
 from ..edit.session import EditSession, Prepared
 from ..scene.model import SceneError
 from . import style
@@ -86,6 +87,14 @@ class Editor(QtCore.QObject):
         elif what == "times":
             self.track.refresh()
             self.spatial.refresh_points()
+        elif what == "obstacles":
+            self.spatial.refresh_obstacles()
+        elif what == "characters":          # added, removed or joined; obstacles changed
+            self.selected_characters = {c for c in self.selected_characters
+                                        if c < self.scene.n_characters}
+            self.spatial.set_scene(self.scene, fit=False)
+            self.track.set_scene(self.scene, fit=False)
+            self.refresh()
         else:
             self.refresh()
 
@@ -216,86 +225,98 @@ class Editor(QtCore.QObject):
             self.error.emit(f"Cannot {what}", str(exc))
             return None
 
-    def lasso(self, space: str, polygon: np.ndarray, **options: Any) -> bool:
-        """A new cage around the free points inside ``polygon`` (session ``lasso`` options)."""
-        return self.run("lasso",
-                        lambda: self.session.prepare_lasso(polygon, space=space, **options),
-                        lambda cage_id: self.select([cage_id]))
+    def run_op(self, name: str, fields: dict[str, Any]) -> bool:
+        """Run the registered op ``name`` (:mod:`crowdcage_app.edit.registry`) with its
+        script ``fields``; False when it was refused (the error shown) or the editor is busy.
 
-    def append(self, space: str, polygon: np.ndarray, cage_id: str | None = None) -> bool:
-        cage_id = cage_id or self.target_cage(space, "append")
-        return cage_id is not None and self.run(
-            "append", lambda: self.session.prepare_append(cage_id, polygon))
-
-    def crop(self, space: str, polygon: np.ndarray, cage_id: str | None = None) -> bool:
-        cage_id = cage_id or self.target_cage(space, "crop")
-        return cage_id is not None and self.run(
-            "crop", lambda: self.session.prepare_crop(cage_id, polygon))
-
-    def cut(self, space: str, line: np.ndarray, cage_id: str | None = None,
-            ids: list[str] | None = None) -> bool:
-        cage_id = cage_id or self.target_cage(space, "cut", line)
-        return cage_id is not None and self.run(
-            "cut", lambda: self.session.prepare_cut(cage_id, line, ids),
-            lambda halves: self.select(list(halves)))
-
-    def merge(self, cages: list[str] | None = None, cage_id: str | None = None) -> bool:
-        a_b = cages or self.selected_cages
-        if len(a_b) != 2:
-            self.error.emit("Merge", "merge: select exactly two cages (Shift+click the second)")
+        A ``job`` op is prepared off the UI thread and committed here; the others run at once.
+        """
+        spec = operations()[name]
+        what = spec.what
+        try:
+            arguments = spec.arguments(fields)
+        except SceneError as exc:
+            self.error.emit(f"Cannot {what}", str(exc))
             return False
-        return self.run("merge", lambda: self.session.prepare_merge(a_b[0], a_b[1], cage_id),
-                        lambda new: self.select([new]))
-
-    def convert(self, cage_id: str | None = None, new_id: str | None = None) -> bool:
-        cage_id = cage_id or (self.selected_cages[0] if len(self.selected_cages) == 1 else None)
-        if cage_id is None:
-            self.error.emit("Convert", "convert: select one cage first")
+        if spec.apply is not None:
+            return self.now(what, lambda: spec.apply(self.session, **arguments)) is not None
+        if spec.cancellable:
+            arguments["cancel"] = lambda: self.jobs.cancelled
+        then = (lambda result: self.select(spec.selects(result))) if spec.selects else None
+        if spec.job:
+            return self.run(what, lambda: spec.prepare(self.session, **arguments), then,
+                            spec.summary)
+        try:
+            result = self.session.commit(spec.prepare(self.session, **arguments))
+        except SceneError as exc:
+            self.error.emit(f"Cannot {what}", str(exc))
             return False
-        return self.run("convert", lambda: self.session.prepare_convert(cage_id, new_id),
-                        lambda new: self.select([new]))
+        if then is not None:
+            then(result)
+        if spec.summary is not None:
+            self.message.emit(f"{what}: {spec.summary(result)}")
+        return True
 
-    def delete(self, cages: list[str] | None = None) -> None:
-        for cage_id in list(cages or self.selected_cages):
-            self.now("delete the cage", lambda c=cage_id: self.session.delete_cage(c))
+    def entry_ready(self, entry_name: str) -> bool:
+        """The selection is what the menu entry needs; else False, the need shown."""
+        spec, entry = menu_entry(entry_name)
+        n = len(self.selected_cages)
+        need = {"cage": (n == 1, "select one cage first"),
+                "each": (n >= 1, "select a cage first"),
+                "two": (n == 2, "select exactly two cages (Shift+click the second)"),
+                "several": (n >= 2, "select two or more cages (Shift+click the others)")}
+        ok, hint = need.get(entry.selection, (True, ""))
+        if not ok:
+            self.error.emit(entry.text.replace("&", "").rstrip("."), f"{spec.what}: {hint}")
+        return ok
 
-    def sort_tracks(self, key: str, **options: Any) -> None:
-        """Re-order the tracks (``key`` of ``session.sort_tracks``); timing uses the selection."""
-        if key == "timing" and "cage" not in options and self.selected_cages:
-            options["cage"] = self.selected_cages[0]
-        remade = self.now("sort the tracks", lambda: self.session.sort_tracks(key, **options))
-        if remade:
-            self.message.emit(f"sort tracks: temporal cage {', '.join(remade)} made anew around "
-                              f"its tracks at their new rows (its rest shape is the one now)")
+    def run_entry(self, entry_name: str, fields: dict[str, Any] | None = None) -> bool:
+        """Run a menu entry's op on the selection its entry asks for (plus ``fields``)."""
+        if not self.entry_ready(entry_name):
+            return False
+        spec, entry = menu_entry(entry_name)
+        chosen = list(self.selected_cages)
+        fields = {**entry.fixed, **(fields or {})}
+        if entry.selection == "each":
+            return all([self.run_op(spec.name, {**fields, "cage": c}) for c in chosen])
+        if entry.selection == "cage":
+            fields["cage"] = chosen[0]
+        elif entry.selection in ("two", "several"):
+            fields["cages"] = chosen
+        return self.run_op(spec.name, fields)
+
+    def lasso(self, space: str, polygon: np.ndarray, **fields: Any) -> bool:
+        """A new cage around the free points inside ``polygon`` (more ``lasso`` op fields)."""
+        return self.run_op("lasso", {**fields, "polygon": polygon, "space": space})
+
+    def append(self, space: str, polygon: np.ndarray) -> bool:
+        """The free points inside ``polygon`` join the selected cage of ``space``."""
+        cage_id = self.target_cage(space, "append")
+        return cage_id is not None and self.run_op("append", {"cage": cage_id, "polygon": polygon})
+
+    def crop(self, space: str, polygon: np.ndarray) -> bool:
+        """The selected cage of ``space`` keeps only its points inside ``polygon``."""
+        cage_id = self.target_cage(space, "crop")
+        return cage_id is not None and self.run_op("crop", {"cage": cage_id, "polygon": polygon})
+
+    def cut(self, space: str, line: np.ndarray) -> bool:
+        """Cut the selected cage (or the first one ``line`` crosses) along ``line``."""
+        cage_id = self.target_cage(space, "cut", line)
+        return cage_id is not None and self.run_op("cut", {"cage": cage_id, "line": line})
+
+    def sort_tracks(self, key: str, **fields: Any) -> bool:
+        """Re-order the tracks (the ``sort_tracks`` op); timing uses the selected cage."""
+        if key == "timing" and "cage" not in fields and self.selected_cages:
+            fields["cage"] = self.selected_cages[0]
+        return self.run_op("sort_tracks", {**fields, "key": key})
 
     def reorder_rows(self, order: list[int]) -> None:
         """A row dragged in the track view: the new top-to-bottom order."""
         self.sort_tracks("explicit", order=order)
 
-    def resolve_collisions(self, **options: Any) -> bool:
-        """Collision avoidance over the whole scene, as a job (seconds on dense crowds).
-
-        A cancel stops the iterations at the next one (``cancel`` of the session call).
-        """
-        return self.run("resolve collisions",
-                        lambda: self.session.prepare_avoid_collisions(
-                            cancel=lambda: self.jobs.cancelled, **options),
-                        summary=collision_summary)
-
-    def resolve_overlap(self, cages: list[str] | None = None, keep: str = "original",
-                        **options: Any) -> bool:
-        """Part the characters of the selected cages laid over each other, as a job."""
-        chosen = cages or self.selected_cages
-        if len(chosen) < 2:
-            self.error.emit("Resolve Overlap",
-                            "resolve overlap: select two or more cages (Shift+click the others)")
-            return False
-        return self.run("resolve overlap",
-                        lambda: self.session.prepare_resolve_overlap(
-                            chosen, keep=keep, cancel=lambda: self.jobs.cancelled, **options),
-                        lambda report: self.select([report["cages"]["id"]]
-                                                   if keep == "merged" else chosen),
-                        summary=collision_summary)
+    def resolve_collisions(self, **fields: Any) -> bool:
+        """Collision avoidance over the whole scene (the ``avoid_collisions`` op), as a job."""
+        return self.run_op("avoid_collisions", fields)
 
     def boundary_interactions(self) -> str:
         """The setting of the one selected spatial cage, or that new cages get."""
@@ -316,19 +337,7 @@ class Editor(QtCore.QObject):
             self.error.emit("Boundary Interactions",
                             "boundary interactions: select one spatial cage")
             return False
-        return self.set_cage(cages[0], mode)
-
-    def set_cage(self, cage_id: str, mode: str) -> bool:
-        """What a spatial cage's drags do with interactions at its boundary: one undo
-        step, as a job (``carry`` rebuilds the cage); nothing when it is so already."""
-        cage = self.now("set the cage", lambda: self.session.cage(cage_id))
-        if cage is None:
-            return False
-        if cage.boundary_interactions == mode:
-            return True
-        return self.run(f"boundary interactions of {cage_id}",
-                        lambda: self.session.prepare_set_cage(cage_id, mode),
-                        summary=lambda _: mode)
+        return self.run_op("set_cage", {"cage": cages[0], "boundary_interactions": mode})
 
     def undo(self) -> bool:
         return bool(self.now("undo", self.session.undo))

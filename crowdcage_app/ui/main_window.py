@@ -16,18 +16,20 @@ from pathlib import Path
 import numpy as np
 from PySide6 import QtCore, QtGui, QtWidgets
 
+from ..edit.registry import menu_entry
 from ..edit.session import EditSession
 from ..geometry.cage_build import BOUNDARY_INTERACTIONS
 from ..scene.csv_export import export_csv
 from ..scene.fileformat import load_scene, save_scene
 from ..scene.importers import import_trajectories
 from ..scene.model import Scene
-from .actions import Actions
+from .actions import Actions, op_actions
 from .analysis_panel import AnalysisPanel
 from .drag_controller import DragController
 from .editor import Editor
 from .jobs import JobRunner
 from .motion_actions import MotionActions
+from .op_dialog import OpDialog
 from .params_panel import HISTORY_MB, HISTORY_STEPS, ParamsPanel
 from .recovery import Recovery, autosave_interval_ms, state_dir
 from .simulate_dialog import new_from_simulation
@@ -84,6 +86,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self._build_layout()
         self.motion = MotionActions(self)
         self.analysis = AnalysisPanel(self)
+        self.op_dialog: OpDialog | None = None
         self.actions = Actions(self, self._handlers())
         menus = self.actions.build_menus(self.menuBar())
         self.recent_menu = QtWidgets.QMenu("Open &Recent", self)
@@ -163,15 +166,12 @@ class MainWindow(QtWidgets.QMainWindow):
             "export_csv": self.export_dialog, "quit": self.close,
             "undo": edit("undo"), "redo": edit("redo"),
             **{f"tool_{t}": tool(t) for t in ("select", "lasso", "append", "crop", "cut", "pin")},
-            "merge": edit("merge"), "convert": edit("convert"), "delete": edit("delete"),
-            "resolve": edit("resolve_collisions"),
-            "overlap_keep": edit("resolve_overlap", None, "original"),
-            "overlap_merge": edit("resolve_overlap", None, "merged"),
+            **{name: (lambda n=name: self._when_free(lambda: self.run_entry(n)))
+               for name in op_actions()},
             "auto_resolve": self._set_auto_resolve,
             **{f"interactions_{mode}": edit("set_boundary_interactions", mode)
                for mode in BOUNDARY_INTERACTIONS},
-            "sort_id": edit("sort_tracks", "id"), "sort_x": edit("sort_tracks", "x"),
-            "sort_y": edit("sort_tracks", "y"), "sort_axis": self.sort_axis_dialog,
+            "sort_axis": self.sort_axis_dialog,
             "sort_timing": edit("sort_tracks", "timing"),
             "play": self.set_playing, "step_back": lambda: self.step(-1),
             "step_forward": lambda: self.step(1), "fit": self.fit,
@@ -337,6 +337,22 @@ class MainWindow(QtWidgets.QMainWindow):
     def fit(self) -> None:
         self.spatial.fit()
         self.track.fit()
+
+    def run_entry(self, name: str) -> None:
+        """Run an op's menu entry; one that asks for fields opens its dialog first
+        (:attr:`op_dialog` while it is open)."""
+        spec, entry = menu_entry(name)
+        if not entry.ask:
+            self.editor.run_entry(name)
+            return
+        if not self.editor.entry_ready(name):
+            return
+        dialog = self.op_dialog = OpDialog(spec, entry.ask, entry.text.replace("&", "").rstrip("."),
+                                           self)
+        dialog.accepted.connect(lambda: self._when_free(
+            lambda: self.editor.run_entry(name, dialog.values())))
+        dialog.finished.connect(dialog.deleteLater)
+        dialog.open()
 
     def sort_axis_dialog(self) -> None:
         degrees, ok = QtWidgets.QInputDialog.getDouble(

@@ -123,29 +123,36 @@ class SpatialView(pg.PlotWidget):
         return self.layers.free
 
     # -- scene -------------------------------------------------------------------------
-    def set_scene(self, scene: Scene) -> None:
-        """Show ``scene`` (the view keeps a reference), rebuild obstacles, frame it all."""
-        self.scene_data = scene
-        self._preview = None
-        self._selected_characters = np.zeros(0, dtype=np.int64)
+    def refresh_obstacles(self) -> None:
+        """Draw the scene's obstacles anew (one was added, moved or deleted)."""
         for item in self._obstacles:
             self.removeItem(item)
         self._obstacles = []
-        for o in range(len(scene.obstacles)):
-            polygon = QtGui.QPolygonF([QtCore.QPointF(x, y) for x, y in scene.obstacles.polygon(o)])
+        obstacles = self.scene_data.obstacles
+        for o in range(len(obstacles)):
+            polygon = QtGui.QPolygonF([QtCore.QPointF(x, y) for x, y in obstacles.polygon(o)])
             item = QtWidgets.QGraphicsPolygonItem(polygon)
             item.setBrush(OBSTACLE_BRUSH)
             item.setPen(OBSTACLE_PEN)
             item.setZValue(-10)
             self.addItem(item)
             self._obstacles.append(item)
+
+    def set_scene(self, scene: Scene, fit: bool = True) -> None:
+        """Show ``scene`` (the view keeps a reference), rebuild obstacles, frame it all
+        (unless not ``fit``: characters added or removed keep the user's framing)."""
+        self.scene_data = scene
+        self._preview = None
+        self._selected_characters = np.zeros(0, dtype=np.int64)
+        self.refresh_obstacles()
         inside = np.ones(max(scene.n_points - 1, 0), dtype=bool)
         inside[scene.offsets[1:-1] - 1] = False
         steps = np.hypot(*np.diff(scene.points, axis=0)[inside].T) if inside.any() else []
         self._step_m = float(np.median(steps)) if len(steps) else 0.0
         intervals = np.diff(scene.times)[inside]
         self._glyph_window = GLYPH_WINDOW * float(intervals.max()) if len(intervals) else 0.0
-        self.fit()
+        if fit:
+            self.fit()
         self._stride = self._wanted_stride()
         self.refresh()
 

@@ -230,10 +230,10 @@ class TrackView(pg.PlotWidget):
     def n_rows(self) -> int:
         return len(self._rows)
 
-    def set_scene(self, scene: Scene) -> None:
-        """Show ``scene`` (the view keeps a reference), frame all tracks."""
+    def set_scene(self, scene: Scene, fit: bool = True) -> None:
+        """Show ``scene`` (the view keeps a reference), frame all tracks (if ``fit``)."""
         self.scene_data = scene
-        self.refresh(fit=True)
+        self.refresh(fit=fit)
 
     def refresh(self, fit: bool = False) -> None:
         """Rebuild from the scene after its times (or anything else) changed."""
