@@ -89,6 +89,9 @@ ACTIONS: tuple[ActionSpec, ...] = (
     ActionSpec("import", "&Import Trajectories...", "&File", ("Ctrl+I",),
                "Read pedestrian trajectories (obsmat, trajnet, hermes, csv, JuPedSim, USD)",
                separator=True),
+    ActionSpec("insert", "Insert C&rowd...", "&File", ("Ctrl+Shift+I",),
+               "Bring the characters of a .crowd or trajectory file into this scene; they "
+               "follow the mouse until a click places them (R turns them)"),
     ActionSpec("attach_clip", "Attach &Clip...", "&File", (),
                "Give a BVH walk to the selected characters (all if none is selected)"),
     ActionSpec("export_csv", "&CSV...", "&File", ("Ctrl+E",),
@@ -102,6 +105,12 @@ ACTIONS: tuple[ActionSpec, ...] = (
     ActionSpec("undo", "&Undo", "&Edit", ("Ctrl+Z",), "Undo the last edit", toolbar=True),
     ActionSpec("redo", "&Redo", "&Edit", ("Ctrl+Shift+Z", "Ctrl+Y"), "Redo the undone edit",
                toolbar=True),
+    op_action("copy", separator=True),
+    ActionSpec("paste", "&Paste", "&Edit", ("Ctrl+V",),
+               "Place the copied characters: they follow the mouse, R turns them, a click "
+               "drops them, Esc cancels"),
+    ActionSpec("duplicate", "D&uplicate", "&Edit", ("Ctrl+D",),
+               "Copy the selected cage's characters beside them, in a new cage"),
     ActionSpec("tool_select", "&Select / Drag", "&Tools", ("V",),
                "Click to select a cage or a path (Shift adds); drag cage handles",
                group="tool", toolbar=True, separator=True),
@@ -118,7 +127,7 @@ ACTIONS: tuple[ActionSpec, ...] = (
                "Click a handle to pin or unpin it; click inside a cage to add a point handle",
                group="tool", toolbar=True),
     op_action("merge", separator=True), op_action("convert"), op_action("delete"),
-    op_action("transform", separator=True), op_action("retime"),
+    op_action("transform", separator=True), op_action("retime"), op_action("delete_characters"),
     ActionSpec("interactions_keep", "&Keep (Pin the Inside Side)", "&Cage", (),
                "Drags of the selected cage (of new cages if none is selected) keep "
                "interactions its boundary cuts by pinning their inside side (the paper)",

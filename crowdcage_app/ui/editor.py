@@ -89,7 +89,11 @@ class Editor(QtCore.QObject):
             self.spatial.refresh_points()
         elif what == "obstacles":
             self.spatial.refresh_obstacles()
-        elif what == "characters":          # added, removed or joined; obstacles changed
+        elif what == "characters":          # added, removed or joined
+            # The highlights hold point rows of the scene before: gone before a redraw.
+            for cage_id in self.colors:
+                self.track.clear_highlight(f"cage:{cage_id}")
+            self.track.clear_highlight("selection")
             self.selected_characters = {c for c in self.selected_characters
                                         if c < self.scene.n_characters}
             self.spatial.set_scene(self.scene, fit=False)

@@ -28,6 +28,7 @@ from .analysis_panel import AnalysisPanel
 from .drag_controller import DragController
 from .editor import Editor
 from .jobs import JobRunner
+from .layout_actions import LayoutActions
 from .motion_actions import MotionActions
 from .op_dialog import OpDialog
 from .params_panel import HISTORY_MB, HISTORY_STEPS, ParamsPanel
@@ -85,6 +86,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.auto_resolve = False       # Resolve Collisions after each drag's release
         self._build_layout()
         self.motion = MotionActions(self)
+        self.layout_actions = LayoutActions(self)
         self.analysis = AnalysisPanel(self)
         self.op_dialog: OpDialog | None = None
         self.actions = Actions(self, self._handlers())
@@ -154,7 +156,7 @@ class MainWindow(QtWidgets.QMainWindow):
 
     def _handlers(self) -> dict:
         def edit(method: str, *args):
-            return lambda: self._when_free(lambda: getattr(self.editor, method)(*args))
+            return lambda: self.when_free(lambda: getattr(self.editor, method)(*args))
 
         def tool(name: str):
             return lambda: self.tools.set_tool(name)
@@ -166,7 +168,7 @@ class MainWindow(QtWidgets.QMainWindow):
             "export_csv": self.export_dialog, "quit": self.close,
             "undo": edit("undo"), "redo": edit("redo"),
             **{f"tool_{t}": tool(t) for t in ("select", "lasso", "append", "crop", "cut", "pin")},
-            **{name: (lambda n=name: self._when_free(lambda: self.run_entry(n)))
+            **{name: (lambda n=name: self.when_free(lambda: self.run_entry(n)))
                for name in op_actions()},
             "auto_resolve": self._set_auto_resolve,
             **{f"interactions_{mode}": edit("set_boundary_interactions", mode)
@@ -179,6 +181,7 @@ class MainWindow(QtWidgets.QMainWindow):
             "links": self.spatial.show_links,
             "tempo": self.track.tempo.show_tempo,
             **self.motion.handlers(),
+            **self.layout_actions.handlers(),
             **self.analysis.handlers(),
         }
 
@@ -191,9 +194,9 @@ class MainWindow(QtWidgets.QMainWindow):
 
     def _released(self, cage_id: str) -> None:
         if self.auto_resolve:
-            self._when_free(self.editor.resolve_collisions)
+            self.when_free(self.editor.resolve_collisions)
 
-    def _when_free(self, fn) -> None:
+    def when_free(self, fn) -> None:
         """Edits wait for a running job or drag to end (they would race with it)."""
         if self.busy:
             self.statusBar().showMessage("busy: wait for the current edit to finish", 3000)
@@ -250,7 +253,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.set_time(self.t0 + 0.5 * (self.t1 - self.t0))
 
     def _rows_reordered(self, order: list) -> None:
-        self._when_free(lambda: self.editor.reorder_rows(order))
+        self.when_free(lambda: self.editor.reorder_rows(order))
 
     def _character_clicked(self, c: int) -> None:
         shift = QtWidgets.QApplication.keyboardModifiers() & QtCore.Qt.KeyboardModifier.ShiftModifier
@@ -349,8 +352,9 @@ class MainWindow(QtWidgets.QMainWindow):
             return
         dialog = self.op_dialog = OpDialog(spec, entry.ask, entry.text.replace("&", "").rstrip("."),
                                            self)
-        dialog.accepted.connect(lambda: self._when_free(
+        dialog.accepted.connect(lambda: self.when_free(
             lambda: self.editor.run_entry(name, dialog.values())))
+        dialog.finished.connect(lambda _: setattr(self, "op_dialog", None))
         dialog.finished.connect(dialog.deleteLater)
         dialog.open()
 
@@ -358,10 +362,10 @@ class MainWindow(QtWidgets.QMainWindow):
         degrees, ok = QtWidgets.QInputDialog.getDouble(
             self, "Sort along an axis", "Direction (degrees from +x):", 0.0, -360.0, 360.0, 1)
         if ok:
-            self._when_free(lambda: self.editor.sort_tracks("axis", angle=np.radians(degrees)))
+            self.when_free(lambda: self.editor.sort_tracks("axis", angle=np.radians(degrees)))
 
     # -- files -------------------------------------------------------------------------------------
-    def _file_job(self, label: str, fn, done, cancelled=None) -> bool:
+    def file_job(self, label: str, fn, done, cancelled=None) -> bool:
         """Run a file job and wait for it (the UI stays live); True when it succeeded."""
         outcome: list[bool] = []
 
@@ -410,7 +414,7 @@ class MainWindow(QtWidgets.QMainWindow):
         """Load ``path``; on failure show the one-line reason and keep the current scene."""
         if confirm and not self.confirm_discard():
             return False
-        opened = self._file_job("Open", lambda: load_scene(path),
+        opened = self.file_job("Open", lambda: load_scene(path),
                                 lambda scene: self.set_scene(scene, Path(path)))
         if opened:
             self._add_recent(Path(path))
@@ -439,7 +443,7 @@ class MainWindow(QtWidgets.QMainWindow):
             self._update_title()
             self._add_recent(path)
 
-        return self._file_job("Save", lambda: save_scene(self.scene_data, staging), done,
+        return self.file_job("Save", lambda: save_scene(self.scene_data, staging), done,
                               lambda _: staging.unlink(missing_ok=True))
 
     def import_dialog(self) -> None:
@@ -458,7 +462,7 @@ class MainWindow(QtWidgets.QMainWindow):
             if result.warnings:
                 self.statusBar().showMessage("import: " + "; ".join(result.warnings), 10000)
 
-        return self._file_job("Import", lambda: import_trajectories(path), done)
+        return self.file_job("Import", lambda: import_trajectories(path), done)
 
     def export_dialog(self) -> None:
         name, _ = QtWidgets.QFileDialog.getSaveFileName(self, "Export CSV", "", "CSV (*.csv)")
@@ -466,7 +470,7 @@ class MainWindow(QtWidgets.QMainWindow):
             self.export_path(Path(name))
 
     def export_path(self, path: Path) -> bool:
-        return self._file_job("Export", lambda: export_csv(self.scene_data, path),
+        return self.file_job("Export", lambda: export_csv(self.scene_data, path),
                               lambda _: self.statusBar().showMessage(f"wrote {path}", 5000))
 
     # -- recent files and recovery -------------------------------------------------------------
@@ -512,7 +516,7 @@ class MainWindow(QtWidgets.QMainWindow):
         if answer != QtWidgets.QMessageBox.StandardButton.Yes:
             self.recovery.discard(self.path)
             return False
-        restored = self._file_job("Recover", lambda: self.recovery.restore(self.path),
+        restored = self.file_job("Recover", lambda: self.recovery.restore(self.path),
                                   lambda scene: self.set_scene(scene, self.path, dirty=True))
         return restored
 
@@ -527,5 +531,6 @@ class MainWindow(QtWidgets.QMainWindow):
         self.tools.close()
         self.solver.stop()
         self.motion.close()
+        self.layout_actions.close()
         self.analysis.close()
         event.accept()

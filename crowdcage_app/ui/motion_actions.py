@@ -58,7 +58,7 @@ class MotionActions(QtCore.QObject):
     def attach_dialog(self) -> None:
         name, _ = QtWidgets.QFileDialog.getOpenFileName(self.window, "Attach clip", "", BVH_FILTER)
         if name:
-            self.window._when_free(lambda: self.attach_path(Path(name)))
+            self.window.when_free(lambda: self.attach_path(Path(name)))
 
     def attach_path(self, path: Path) -> bool:
         """Attach the BVH at ``path`` to the selected characters (all if none); a job."""

@@ -11,7 +11,9 @@ the same in the spatial view and in the time-track view.  The roles:
 - problem: red (over-stretched cage edges, collisions) -- red means "wrong" only;
 - pinned handles: a black square with a white rim, larger than a normal handle;
 - measurement (View > Analysis): the area dashed near-black, the line dashed deep
-  blue (far more saturated than the paths), so neither reads as a cage or a selection.
+  blue (far more saturated than the paths), so neither reads as a cage or a selection;
+- placing (paste, insert) and transforming a group: its paths, the transform gizmo and
+  a selected obstacle in the selection's magenta.
 
 Pens are cosmetic (width in pixels at any zoom).  Functions return fresh objects, so
 callers may modify what they get.
@@ -174,6 +176,26 @@ def lasso_pen() -> QtGui.QPen:
 
 def cut_pen() -> QtGui.QPen:
     return pen(PROBLEM_RGB, 1.5, style=QtCore.Qt.PenStyle.DashLine)
+
+
+# -- placing and transforming groups (paste, insert, the transform gizmo) ---------------------
+def ghost_pen() -> QtGui.QPen:
+    """The paths of a group being placed or transformed, before the click commits it:
+    the selection's magenta (the first cage's green would read as a cage)."""
+    return pen(SELECTION_RGB, 1.5, alpha=200)
+
+
+def gizmo_pen() -> QtGui.QPen:
+    return pen(SELECTION_RGB, 1.5, style=QtCore.Qt.PenStyle.DashLine)
+
+
+def gizmo_brush() -> QtGui.QBrush:
+    return brush(SELECTION_RGB)
+
+
+# -- obstacles --------------------------------------------------------------------------------
+def obstacle_selected_pen() -> QtGui.QPen:
+    return pen(SELECTION_RGB, 2.5)
 
 
 # -- cages ----------------------------------------------------------------------------------------

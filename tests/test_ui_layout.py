@@ -1,0 +1,161 @@
+"""Laying out a shot in the editor with real keys, menus and mouse: copy, paste (the group
+follows the mouse, R turns it, a click drops it), duplicate, transform and retime by
+dialog, insert a crowd, obstacles."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pytestqt")
+
+from PySide6 import QtCore, QtWidgets  # noqa: E402
+
+from conftest import SAMPLE_SCENES, TRAJECTORIES  # noqa: E402
+from crowdcage_app.geometry.placement import similarity  # noqa: E402
+from crowdcage_app.scene.model import records_equal  # noqa: E402
+from crowdcage_app.scene.validate import validate  # noqa: E402
+from test_ui_editor import (CTRL, SHIFT, Key, key, lasso, messages, rect, settle,  # noqa: E402,F401
+                            window)
+from test_ui_widgets import click, move, to_pixel  # noqa: E402
+
+NO_BUTTON = QtCore.Qt.MouseButton.NoButton
+FRONT = rect(-1.0, -4.0, 12.0, 4.0)      # march.crowd: the block's first 12 m
+
+
+def front_cage(window, qtbot):
+    cage_id = lasso(window, qtbot, FRONT)
+    assert window.editor.selected_cages == [cage_id]
+    return cage_id
+
+
+def test_copy_then_paste_follows_the_mouse_turns_with_r_and_drops_on_click(window, qtbot,
+                                                                           messages):
+    scene = window.session.scene
+    cage_id = front_cage(window, qtbot)
+    source = scene.points[window.session.cage(cage_id).point_indices].copy()
+    n = scene.n_characters
+    key(window, Key.Key_C, CTRL)
+    assert window.session.history.labels() == ["lasso"]      # copy is no undo step
+    key(window, Key.Key_V, CTRL)
+    placing = window.layout_actions.placement
+    assert placing.active
+    view = window.spatial
+    target = to_pixel(view, 40.0, 10.0)
+    move(view, target, buttons=NO_BUTTON)
+    key(window, Key.Key_R)
+    key(window, Key.Key_R)
+    assert placing.rotate == 30.0
+    assert scene.n_characters == n                            # nothing until the click
+    click(view, target)
+    settle(window, qtbot)
+    assert messages["warning"] == []
+    assert not placing.active
+    validate(scene)
+    pasted = scene.n_characters - n
+    assert pasted > 0 and window.session.history.labels() == ["lasso", "paste"]
+    new_cage = window.session.cage(window.editor.selected_cages[0])
+    moved = scene.points[new_cage.point_indices]
+    centre = source.mean(axis=0)
+    # Where the click landed, in data coordinates, is the group's new centre.
+    box = view.getViewBox()
+    drop = box.mapSceneToView(view.mapToScene(target.toPoint()))
+    expected = similarity(source, np.array([drop.x(), drop.y()]) - centre, 30.0, 1.0, centre)
+    assert np.abs(moved - expected).max() < 1e-9
+    assert all(name.endswith(" copy") for name in scene.names[n:])
+    assert len(set(scene.ids.tolist())) == scene.n_characters
+    key(window, Key.Key_Z, CTRL)
+    assert scene.n_characters == n
+
+
+def test_esc_cancels_a_paste_and_paste_without_copy_says_why(window, qtbot, messages):
+    key(window, Key.Key_V, CTRL)
+    assert messages["warning"] == ["paste: nothing copied yet (select a cage, then Ctrl+C)"]
+    front_cage(window, qtbot)
+    key(window, Key.Key_C, CTRL)
+    before = window.session.scene.copy()
+    key(window, Key.Key_V, CTRL)
+    key(window, Key.Key_Escape)
+    assert not window.layout_actions.placement.active
+    assert records_equal(window.session.scene, before)
+
+
+def test_duplicate_puts_the_copy_beside_the_original(window, qtbot, messages):
+    scene = window.session.scene
+    cage_id = front_cage(window, qtbot)
+    source = scene.points[window.session.cage(cage_id).point_indices].copy()
+    key(window, Key.Key_D, CTRL)
+    settle(window, qtbot)
+    new_cage = window.session.cage(window.editor.selected_cages[0])
+    assert new_cage.id != cage_id
+    copy = scene.points[new_cage.point_indices]
+    shift = copy - source
+    assert np.allclose(shift[:, 1], 0.0) and np.allclose(shift[:, 0], shift[0, 0])
+    assert shift[0, 0] > np.ptp(source[:, 0])                # beside, not on top
+
+
+def accept_dialog(window, qtbot, values):
+    qtbot.waitUntil(lambda: window.op_dialog is not None and window.op_dialog.isVisible())
+    dialog = window.op_dialog
+    for name, value in values.items():
+        dialog.findChild(QtWidgets.QDoubleSpinBox, name).setValue(value)
+    dialog.accept()
+    settle(window, qtbot)
+    window.activateWindow()        # offscreen, the closed dialog stays the active window
+    QtWidgets.QApplication.processEvents()
+
+
+def test_transform_and_retime_by_their_dialogs_are_exact_and_one_step_each(window, qtbot,
+                                                                          messages):
+    scene = window.session.scene
+    cage_id = lasso(window, qtbot, rect(-1.0, -4.0, 77.0, 4.0))     # the whole march
+    cage = window.session.cage(cage_id)
+    whole = cage.padding == 1.0
+    assert whole.all()
+    before = scene.copy()
+    key(window, Key.Key_T, CTRL)
+    accept_dialog(window, qtbot, {"translate_x": 5.0, "translate_y": -2.0, "rotate": 90.0})
+    index = cage.point_indices
+    centre = before.points[index].mean(axis=0)
+    expected = similarity(before.points[index], (5.0, -2.0), 90.0, 1.0, centre)
+    assert np.abs(scene.points[index][whole] - expected[whole]).max() < 1e-9
+    key(window, Key.Key_R, CTRL)
+    accept_dialog(window, qtbot, {"shift": 1.5, "speed": 2.0})
+    t0 = before.times[index].min()
+    assert np.abs(scene.times[index][whole]
+                  - (t0 + (before.times[index][whole] - t0) / 2.0 + 1.5)).max() < 1e-9
+    assert window.session.history.labels() == ["lasso", "transform", "retime"]
+    key(window, Key.Key_Z, CTRL)
+    key(window, Key.Key_Z, CTRL)
+    assert records_equal(scene.points, before.points) and records_equal(scene.times, before.times)
+    assert messages["warning"] == []
+
+
+def test_insert_a_real_crowd_placed_with_the_mouse(window, qtbot, messages):
+    scene = window.session.scene
+    n, obstacles = scene.n_characters, len(scene.obstacles)
+    path = str(TRAJECTORIES / "ucy_zara01" / "obsmat.txt")
+    assert window.layout_actions.insert(path)
+    assert window.layout_actions.placement.active
+    view = window.spatial
+    target = to_pixel(view, 30.0, -20.0)
+    move(view, target, buttons=NO_BUTTON)
+    click(view, target)
+    settle(window, qtbot)
+    assert messages["warning"] == []
+    validate(scene)
+    assert scene.n_characters > n + 100 and len(set(scene.ids.tolist())) == scene.n_characters
+    assert len(scene.obstacles) >= obstacles
+    assert window.session.history.labels() == ["insert"]
+    key(window, Key.Key_Z, CTRL)
+    assert scene.n_characters == n
+
+
+def test_delete_characters_from_the_menu(window, qtbot, messages):
+    scene = window.session.scene
+    n = scene.n_characters
+    front_cage(window, qtbot)
+    key(window, Key.Key_Delete, SHIFT)
+    settle(window, qtbot)
+    assert scene.n_characters < n and scene.cages == []
+    validate(scene)
+    key(window, Key.Key_Z, CTRL)
+    assert scene.n_characters == n
