@@ -13,9 +13,10 @@ from conftest import SAMPLE_SCENES, TRAJECTORIES  # noqa: E402
 from crowdcage_app.geometry.placement import similarity  # noqa: E402
 from crowdcage_app.scene.model import records_equal  # noqa: E402
 from crowdcage_app.scene.validate import validate  # noqa: E402
+from shapely import Polygon  # noqa: E402
 from test_ui_editor import (CTRL, SHIFT, Key, key, lasso, messages, rect, settle,  # noqa: E402,F401
-                            window)
-from test_ui_widgets import click, move, to_pixel  # noqa: E402
+                            stroke, window)
+from test_ui_widgets import click, drag, move, press, release, to_pixel  # noqa: E402
 
 NO_BUTTON = QtCore.Qt.MouseButton.NoButton
 FRONT = rect(-1.0, -4.0, 12.0, 4.0)      # march.crowd: the block's first 12 m
@@ -159,3 +160,99 @@ def test_delete_characters_from_the_menu(window, qtbot, messages):
     validate(scene)
     key(window, Key.Key_Z, CTRL)
     assert scene.n_characters == n
+
+
+def gizmo_drag(window, start_xy, end_px, modifiers=QtCore.Qt.KeyboardModifier.NoModifier):
+    view = window.spatial
+    start = to_pixel(view, *start_xy)
+    drag(view, start, end_px, modifiers=modifiers)
+    QtWidgets.QApplication.processEvents()
+
+
+def test_the_gizmo_moves_turns_and_scales_the_selected_group(window, qtbot, messages):
+    scene = window.session.scene
+    cage_id = lasso(window, qtbot, rect(-1.0, -4.0, 77.0, 4.0))
+    key(window, Key.Key_V)
+    index = window.session.cage(cage_id).point_indices
+    gizmo = window.tools.gizmo
+    assert gizmo.cage_id == cage_id
+    before = scene.points[index].copy()
+    centre = before.mean(axis=0)
+    view = window.spatial
+    # Move: the centre square, dragged; the group lands where the mouse went.
+    end = to_pixel(view, *(centre + (3.0, 5.0)))
+    gizmo_drag(window, centre, end)
+    assert window.session.history.labels() == ["lasso", "transform"]
+    shift = scene.points[index] - before
+    assert np.ptp(shift, axis=0).max() < 1e-9 and np.abs(shift[0] - (3.0, 5.0)).max() < 0.2
+    # Turn: the knob, dragged a quarter round the ring.
+    moved = scene.points[index].copy()
+    centre = moved.mean(axis=0)
+    knob = gizmo._knob(gizmo.centre, 0.0, gizmo.radius)
+    quarter = gizmo._knob(gizmo.centre, 90.0, gizmo.radius)
+    gizmo_drag(window, knob, to_pixel(view, *quarter))
+    turned = scene.points[index]
+    a, b = moved[-1] - centre, turned[-1] - centre
+    angle = np.degrees(np.arctan2(b[1], b[0]) - np.arctan2(a[1], a[0])) % 360
+    assert abs(angle - 90.0) < 2.0
+    d0 = np.hypot(*(moved[1:] - moved[:-1]).T)
+    assert np.abs(np.hypot(*(turned[1:] - turned[:-1]).T) - d0).max() < 1e-9   # rigid
+    # Shift on the knob scales: half way to the centre halves the group.
+    knob = gizmo._knob(gizmo.centre, 0.0, gizmo.radius)
+    gizmo_drag(window, knob, to_pixel(view, *(gizmo.centre + 0.5 * (knob - gizmo.centre))),
+               modifiers=SHIFT)
+    scaled = scene.points[index]
+    assert abs(np.hypot(*(scaled[1:] - scaled[:-1]).T).sum() / d0.sum() - 0.5) < 0.02
+    assert window.session.history.labels() == ["lasso", "transform", "transform", "transform"]
+    assert messages["warning"] == []
+
+
+def test_esc_cancels_a_gizmo_drag(window, qtbot, messages):
+    lasso(window, qtbot, rect(-1.0, -4.0, 77.0, 4.0))
+    key(window, Key.Key_V)
+    gizmo = window.tools.gizmo
+    before = window.session.scene.copy()
+    view = window.spatial
+    start = to_pixel(view, *gizmo.centre)
+    move(view, start, buttons=NO_BUTTON)
+    press(view, start)
+    move(view, start + QtCore.QPointF(60, 0))
+    assert gizmo.mode == "move"
+    key(window, Key.Key_Escape)
+    release(view, start + QtCore.QPointF(60, 0))
+    assert gizmo.mode is None and records_equal(window.session.scene, before)
+
+
+def test_obstacle_tool_draws_moves_and_deletes_an_obstacle(window, qtbot, messages):
+    scene = window.session.scene
+    n = len(scene.obstacles)
+    key(window, Key.Key_O)
+    assert window.tools.tool == "obstacle"
+    stroke(window.spatial, rect(30.0, -1.0, 34.0, 1.0))
+    settle(window, qtbot)
+    assert len(scene.obstacles) == n + 1
+    polygon = scene.obstacles.polygon(n).copy()
+    assert abs(Polygon(polygon).area - 8.0) < 0.5
+    assert window.tools.obstacles.selected == n
+    # Drag it 5 m up: a press inside moves it, it does not draw.
+    inside = to_pixel(window.spatial, 32.0, 0.0)
+    drag(window.spatial, inside, to_pixel(window.spatial, 32.0, 5.0))
+    settle(window, qtbot)
+    assert len(scene.obstacles) == n + 1
+    assert np.allclose(scene.obstacles.polygon(n) - polygon, [0.0, 5.0], atol=0.1)
+    key(window, Key.Key_Delete)
+    assert len(scene.obstacles) == n
+    assert window.session.history.labels() == ["add obstacle", "move obstacle",
+                                               "delete obstacle"]
+    key(window, Key.Key_Z, CTRL)
+    assert len(scene.obstacles) == n + 1
+    assert messages["warning"] == []
+
+
+def test_a_self_crossing_obstacle_is_refused_with_one_line(window, qtbot, messages):
+    n = len(window.session.scene.obstacles)
+    key(window, Key.Key_O)
+    stroke(window.spatial, [(30.0, -1.0), (34.0, 1.0), (34.0, -1.0), (30.0, 1.0)])
+    settle(window, qtbot)
+    assert len(window.session.scene.obstacles) == n
+    assert len(messages["warning"]) == 1 and "cross" in messages["warning"][0]

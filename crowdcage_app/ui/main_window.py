@@ -36,7 +36,7 @@ from .recovery import Recovery, autosave_interval_ms, state_dir
 from .simulate_dialog import new_from_simulation
 from .solver_thread import SolverThread
 from .spatial_view import SpatialView
-from .tools import ToolController
+from .tools import TOOLS, ToolController
 from .track_view import TrackView
 from .ui_gc import collect_on_ui_thread
 
@@ -167,9 +167,10 @@ class MainWindow(QtWidgets.QMainWindow):
             "save_as": self.save_as_dialog, "import": self.import_dialog,
             "export_csv": self.export_dialog, "quit": self.close,
             "undo": edit("undo"), "redo": edit("redo"),
-            **{f"tool_{t}": tool(t) for t in ("select", "lasso", "append", "crop", "cut", "pin")},
+            **{f"tool_{t}": tool(t) for t in TOOLS},
             **{name: (lambda n=name: self.when_free(lambda: self.run_entry(n)))
-               for name in op_actions()},
+               for name in op_actions() if name != "delete"},
+            "delete": lambda: self.when_free(self.delete),
             "auto_resolve": self._set_auto_resolve,
             **{f"interactions_{mode}": edit("set_boundary_interactions", mode)
                for mode in BOUNDARY_INTERACTIONS},
@@ -340,6 +341,13 @@ class MainWindow(QtWidgets.QMainWindow):
     def fit(self) -> None:
         self.spatial.fit()
         self.track.fit()
+
+    def delete(self) -> None:
+        """Delete: the selected obstacle with the Obstacle tool, else the selected cages."""
+        if self.tools.tool == "obstacle":
+            self.tools.obstacles.delete_selected()
+        else:
+            self.editor.run_entry("delete")
 
     def run_entry(self, name: str) -> None:
         """Run an op's menu entry; one that asks for fields opens its dialog first

@@ -6,6 +6,11 @@
 - ``cut`` (C): an open polyline across a cage.
 - ``pin`` (P): click a handle to pin or unpin it, click inside a cage to add an
   interior point handle.
+- ``obstacle`` (O): draw an obstacle in the spatial view, click one to select it, drag
+  it, Delete removes it (:mod:`.obstacle_tool`).
+
+With ``select``, the one selected spatial cage also shows the transform gizmo
+(:mod:`.transform_gizmo`): move, turn and scale its group.
 
 Lasso-like tools use one :class:`~.lasso_tool.LassoTool` per view; while one is on, a
 left drag draws instead of panning.  Clicks the views' items did not take are read
@@ -20,9 +25,11 @@ from PySide6 import QtCore
 from .drag_controller import DragController
 from .editor import Editor
 from .lasso_tool import LassoTool
+from .obstacle_tool import ObstacleTool
+from .transform_gizmo import TransformGizmo
 
-TOOLS = ("select", "lasso", "append", "crop", "cut", "pin")
-LINE_TOOLS = ("lasso", "append", "crop", "cut")
+TOOLS = ("select", "lasso", "append", "crop", "cut", "pin", "obstacle")
+LINE_TOOLS = ("lasso", "append", "crop", "cut", "obstacle")
 _LEFT = QtCore.Qt.MouseButton.LeftButton
 _SHIFT = QtCore.Qt.KeyboardModifier.ShiftModifier
 
@@ -53,9 +60,13 @@ class ToolController(QtCore.QObject):
             self._clicks.append((view, slot))
         for layer in editor.layers.values():
             layer.handle_clicked.connect(self._handle_clicked)
+        self.gizmo = TransformGizmo(editor, self)
+        self.obstacles = ObstacleTool(editor, self)
 
     def close(self) -> None:
         """Stop listening to the views (the editor is going away)."""
+        self.gizmo.close()
+        self.obstacles.close()
         for lasso in self.lassos.values():
             lasso.deactivate()
         for view, slot in self._clicks:
@@ -67,12 +78,15 @@ class ToolController(QtCore.QObject):
         if tool not in TOOLS:
             raise ValueError(f"unknown tool {tool!r}: one of {', '.join(TOOLS)}")
         self.tool = tool
-        for lasso in self.lassos.values():
+        for space, lasso in self.lassos.items():
             lasso.closed = tool != "cut"
-            lasso.set_active(tool in LINE_TOOLS)
+            lasso.set_active(tool in LINE_TOOLS and (tool != "obstacle" or space == "spatial"))
+        # After the lasso: presses inside an obstacle reach the tool first.
+        self.obstacles.set_active(tool == "obstacle")
         for layer in self.editor.layers.values():
             layer.set_interactive(tool in ("select", "pin"))
         self.drags.enabled = tool == "select"
+        self.gizmo.set_enabled(tool == "select")
         self.tool_changed.emit(tool)
 
     def _blocked(self) -> bool:
@@ -82,6 +96,9 @@ class ToolController(QtCore.QObject):
         if self._blocked():
             return
         editor = self.editor
+        if self.tool == "obstacle":
+            self.obstacles.add(line)
+            return
         {"lasso": editor.lasso, "append": editor.append, "crop": editor.crop,
          "cut": editor.cut}[self.tool](space, line)
 
