@@ -10,9 +10,13 @@ pytest.importorskip("pytestqt")
 from PySide6 import QtCore, QtWidgets  # noqa: E402
 
 from conftest import SAMPLE_SCENES, TRAJECTORIES  # noqa: E402
+from crowdcage_app.edit.script import run_script  # noqa: E402
+from crowdcage_app.edit.session import EditSession  # noqa: E402
 from crowdcage_app.geometry.placement import similarity  # noqa: E402
+from crowdcage_app.scene.fileformat import load_scene  # noqa: E402
 from crowdcage_app.scene.model import records_equal  # noqa: E402
 from crowdcage_app.scene.validate import validate  # noqa: E402
+from crowdcage_app.ui.script_runner import apply_script  # noqa: E402
 from shapely import Polygon  # noqa: E402
 from test_ui_editor import (CTRL, SHIFT, Key, key, lasso, messages, rect, settle,  # noqa: E402,F401
                             stroke, window)
@@ -256,3 +260,25 @@ def test_a_self_crossing_obstacle_is_refused_with_one_line(window, qtbot, messag
     settle(window, qtbot)
     assert len(window.session.scene.obstacles) == n
     assert len(messages["warning"]) == 1 and "cross" in messages["warning"][0]
+
+
+def test_a_layout_script_in_the_editor_gives_what_the_headless_session_gives(window, qtbot,
+                                                                              messages):
+    """The editor's script runner and `crowdcage edit` both read the op registry."""
+    ops = [{"op": "lasso", "id": "c1", "polygon": rect(-1.0, -4.0, 12.0, 4.0)},
+           {"op": "transform", "cage": "c1", "rotate": 20, "translate": [1, 2]},
+           {"op": "copy", "cage": "c1"},
+           {"op": "paste", "translate": [0, 12], "time_offset": 3, "id": "c2",
+            "jitter": {"translate": 0.3, "time": 0.5, "seed": 7}},
+           {"op": "retime", "cage": "c2", "shift": 1.0, "speed": 1.25},
+           {"op": "duplicate", "cage": "c2", "translate": [0, 10], "id": "c3"},
+           {"op": "add_obstacle", "polygon": [[40, -1], [44, -1], [44, 1], [40, 1]]},
+           {"op": "move_obstacle", "index": 0, "translate": [0, 0.5]},
+           {"op": "delete_characters", "cage": "c3"}]
+    headless = EditSession(load_scene(SAMPLE_SCENES / "march.crowd"))
+    run_script(headless, ops)
+    apply_script(window, {"ops": ops})
+    settle(window, qtbot)
+    assert messages["warning"] == []
+    assert records_equal(window.session.scene, headless.scene)
+    assert window.session.history.labels() == headless.history.labels()
