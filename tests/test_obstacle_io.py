@@ -232,7 +232,7 @@ def deep_json(levels):
         feature(geojson_polygon(SQUARE)), feature(geojson_polygon(BOW_TIE))]},
      r"^.*o.geojson feature 1 polygon 0: its edges cross \(Self-intersection\[1 1\]\)"),
     ("o.wkt", "garbage, not WKT at all",
-     "o.wkt: WKT starting 'garbage,'; an obstacle file holds one POLYGON or MULTIPOLYGON"),
+     "o.wkt: WKT starting 'garbage,'; expected one POLYGON or MULTIPOLYGON"),
     ("o.wkt", "", "o.wkt: WKT starting ''"),
     ("o.wkt", "POLYGON ((0 0, 1 0, 1 1, 0",
      r"o.wkt: not valid WKT \(ParseException: Expected number but encountered end of stream\)"),

@@ -183,6 +183,10 @@ BAD = {
     "too many rows": (corridor(seconds=3600, fps=100, groups=[_group(count=200)]),
                       "at most 50000000 allowed"),
     "not JSON": ("{walkable", "not valid JSON"),
+    # GEOS parses nested collections recursively: 100,000 levels crashed the process.
+    "nested WKT": (corridor(walkable="GEOMETRYCOLLECTION(" * 100_000),
+                   "walkable: WKT starting 'GEOMETRYCOLLECTION(GEOMETRYCOLLECTION(GE'; expected "
+                   "one POLYGON or MULTIPOLYGON"),
 }
 
 

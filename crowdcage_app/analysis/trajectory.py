@@ -21,7 +21,9 @@ import pandas as pd
 import pedpy
 import shapely
 
+from ..scene.limits import InputError
 from ..scene.model import Scene, SceneError
+from ..scene.obstacle_io import polygon_from_wkt
 
 #: Grid frames this close (in frames) to a character's first or last time count as
 #: inside its span: stored times carry rounding (1/30 s is not a binary fraction).
@@ -160,7 +162,10 @@ def _outline(scene: Scene, points: np.ndarray) -> tuple[shapely.Geometry, list[s
     wkt = scene.metadata.get("walkable")
     if not wkt:
         return box, []
-    walkable = shapely.from_wkt(wkt)
+    try:
+        walkable = polygon_from_wkt(wkt, "the walkable area in the metadata")
+    except InputError as exc:
+        return box, [f"{exc}: the Voronoi cells use the box around the paths"]
     shapely.prepare(walkable)
     outside = np.count_nonzero(~shapely.intersects_xy(walkable, points[:, 0], points[:, 1]))
     if outside:

@@ -22,7 +22,7 @@ import shapely
 
 from .limits import InputError
 from .model import Obstacles, Scene, SceneError
-from .obstacle_io import walkable_obstacles
+from .obstacle_io import polygon_from_wkt, walkable_obstacles
 
 #: The first bytes of every SQLite 3 file.
 SQLITE_HEADER = b"SQLite format 3\x00"
@@ -130,10 +130,7 @@ def _geometry(con: sqlite3.Connection, label: str) -> tuple[str | None, Obstacle
         return None, Obstacles.from_polygons([]), ["no geometry: no obstacles"]
     notes = [] if len(rows) == 1 else [f"{len(rows)} geometries: the first is used"]
     try:
-        area = shapely.from_wkt(rows[0][0])
-    except shapely.errors.ShapelyError as exc:
-        raise JuPedSimError(f"{label}: the geometry is not valid WKT ({exc})") from None
-    try:
+        area = polygon_from_wkt(rows[0][0], f"{label}: the geometry")
         polygons = walkable_obstacles(area, f"{label} walkable area")
     except InputError as exc:
         raise JuPedSimError(str(exc)) from None

@@ -346,19 +346,27 @@ def _one_line(exc: Exception) -> str:
     return ascii(" ".join(str(exc).split()))[1:-1][:200]
 
 
-def _wkt_obstacles(text: str, label: str) -> list[np.ndarray]:
-    """The obstacles of a WKT file's text."""
+def polygon_from_wkt(text: str, label: str) -> shapely.Polygon | shapely.MultiPolygon:
+    """The POLYGON or MULTIPOLYGON of a WKT text; :class:`InputError` naming ``label``.
+
+    Every WKT the program reads (obstacle files, JuPedSim geometries, scenario walkable
+    areas, a scene's walkable metadata) comes through here.
+    """
     # GEOS parses nested GEOMETRYCOLLECTIONs recursively, and a deep one crashes the
     # process; polygons nest a fixed depth, so only they may reach the parser.
-    if not re.match(r"\s*(MULTI)?POLYGON\b", text, re.IGNORECASE):
-        start = re.match(r"\s*(\S{0,40})", text).group(1)
-        raise InputError(f"{label}: WKT starting {start!r}; an obstacle file holds one "
-                         f"POLYGON or MULTIPOLYGON")
+    if not isinstance(text, str) or not re.match(r"\s*(MULTI)?POLYGON\b", text, re.IGNORECASE):
+        start = re.match(r"\s*(\S{0,40})", str(text)).group(1)
+        raise InputError(f"{label}: WKT starting {start!r}; expected one POLYGON or "
+                         f"MULTIPOLYGON")
     try:
-        geometry = shapely.from_wkt(text)
+        return shapely.from_wkt(text)
     except shapely.errors.ShapelyError as exc:
         raise InputError(f"{label}: not valid WKT ({_one_line(exc)})") from None
-    return _geometry_obstacles(geometry, label, None)
+
+
+def _wkt_obstacles(text: str, label: str) -> list[np.ndarray]:
+    """The obstacles of a WKT file's text."""
+    return _geometry_obstacles(polygon_from_wkt(text, label), label, None)
 
 
 def _geojson_obstacles(text: str, label: str) -> list[np.ndarray]:

@@ -25,6 +25,7 @@ import numpy as np
 import shapely
 
 from ..scene.limits import COORDINATE_LIMIT, InputError, json_loads
+from ..scene.obstacle_io import polygon_from_wkt
 
 MODELS = ("collision_free_speed", "social_force", "generalized_centrifugal_force",
           "anticipation_velocity")
@@ -214,9 +215,9 @@ def _valid(polygon: shapely.Polygon, what: str) -> shapely.Polygon:
 def _walkable(value: Any, obstacles: Any, what: str) -> shapely.Polygon:
     if isinstance(value, str):
         try:
-            area = shapely.from_wkt(value)
-        except shapely.errors.ShapelyError as exc:
-            raise ScenarioError(f"{what}: walkable is not valid WKT ({exc})") from None
+            area = polygon_from_wkt(value, f"{what}: walkable")
+        except InputError as exc:
+            raise ScenarioError(str(exc)) from None
         if not isinstance(area, shapely.Polygon):
             raise ScenarioError(f"{what}: walkable must be one POLYGON, got {area.geom_type}")
         _points(np.asarray(area.exterior.coords), f"{what}: walkable", POLYGON_VERTICES[0])
