@@ -10,6 +10,8 @@ nothing in the scene and is no step.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ...geometry.cage_build import make_cage
@@ -32,6 +34,8 @@ TIME_OFFSET = Field("time_offset", "number", default=0.0, range=(-TIME_LIMIT, TI
                     doc="seconds")
 NEW_CAGE = Field("id", "new_id", keyword="cage_id", doc="the new cage's id")
 PLACEMENT = (TRANSLATE, ROTATION, TIME_OFFSET, NEW_CAGE, JITTER)
+#: Duplicate's source cage: its own keyword, as ``id`` (the new cage) takes ``cage_id``.
+SOURCE = dataclasses.replace(CAGE, keyword="source")
 
 
 def copied(session, cage_id: str) -> tuple[Scene, np.ndarray]:
@@ -67,6 +71,11 @@ def prepare_adding(session, group: Scene, about: np.ndarray, label: str, transla
         moved.points = per_character(moved.points, moved.offsets, np.arange(moved.n_points),
                                      offsets, angles)
         moved.times = moved.times + np.repeat(shifts, np.diff(moved.offsets))
+        # placed() checked the limits before the jitter; the jitter may cross them.
+        if not (np.abs(moved.points) <= COORDINATE_LIMIT).all():
+            raise EditError(f"{label}: the jittered points would leave +-{COORDINATE_LIMIT:g} m")
+        if not (np.abs(moved.times) <= TIME_LIMIT).all():
+            raise EditError(f"{label}: the jittered times would leave +-{TIME_LIMIT:g} s")
     scene = session.scene
     joined, rows = append_scene(scene, moved)
     params = session.params.cage_params("spatial")
@@ -90,8 +99,8 @@ def prepare_paste(session, **placement):
     return prepare_adding(session, group, about, "paste", **placement)
 
 
-def prepare_duplicate(session, cage_id, **placement):
-    group, about = copied(session, cage_id)
+def prepare_duplicate(session, source, **placement):
+    group, about = copied(session, source)
     return prepare_adding(session, group, about, "duplicate", **placement)
 
 
@@ -105,5 +114,5 @@ register(OpSpec(
     "paste", PLACEMENT, "the copied characters, moved and shifted, as new characters in a new "
     "cage", prepare=prepare_paste, selects=lambda new: [new]))
 register(OpSpec(
-    "duplicate", (CAGE, *PLACEMENT), "copy and paste in one step",
+    "duplicate", (SOURCE, *PLACEMENT), "copy and paste in one step",
     prepare=prepare_duplicate, selects=lambda new: [new]))

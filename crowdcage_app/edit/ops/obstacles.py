@@ -37,8 +37,10 @@ def prepare_delete(session, index):
 
 def prepare_move(session, index, translate=(0.0, 0.0), rotate=0.0):
     obstacles = session.scene.obstacles
-    moved = moved_polygon(replaced_polygon(obstacles, index, obstacles.polygon(index))
-                          .polygon(index), translate, rotate)
+    # An index out of range is refused in one line before the polygon is read (numpy's
+    # IndexError would say nothing of the obstacles).
+    without_polygon(obstacles, index)
+    moved = moved_polygon(obstacles.polygon(index), translate, rotate)
     return _prepared(session, "move obstacle", replaced_polygon(obstacles, index, moved))
 
 

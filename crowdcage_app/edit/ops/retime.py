@@ -14,6 +14,7 @@ import dataclasses
 import numpy as np
 
 from ...geometry.placement import SHIFT_MAX, SPEED, RetimeError, retimed
+from ...scene.limits import TIME_LIMIT
 from ..commands import ChangeFrames
 from ..handles import EditError
 from ..registry import Field, MenuEntry, OpSpec, register
@@ -38,6 +39,8 @@ def prepare_retime(session, cage_id, shift=0.0, speed=1.0, jitter=None):
     except RetimeError as exc:
         raise EditError(f"retime: {retime_message(scene, exc)}; try a smaller change or a "
                         f"deeper padding") from None
+    if not (np.abs(times) <= TIME_LIMIT).all():
+        raise EditError(f"retime: the times would leave +-{TIME_LIMIT:g} s")
     after = scene.cages
     if cage.space == "temporal":
         # The mesh lives in (time, row): its time axis takes the same map as the frames.

@@ -13,7 +13,7 @@ import dataclasses
 import numpy as np
 
 from ...geometry.placement import RetimeError, blended, per_character, retimed, similarity
-from ...scene.limits import COORDINATE_LIMIT
+from ...scene.limits import COORDINATE_LIMIT, TIME_LIMIT
 from ..commands import ChangeFrames
 from ..handles import EditError
 from ..registry import Field, MenuEntry, OpSpec, register
@@ -53,6 +53,8 @@ def prepare_transform(session, cage_id, translate=(0.0, 0.0), rotate=0.0, scale=
                                           0.0, 1.0, extra=shifts[char])
             except RetimeError as exc:
                 raise EditError(f"jitter: {retime_message(scene, exc)}") from None
+            if not (np.abs(values["times"]) <= TIME_LIMIT).all():
+                raise EditError(f"transform: the jittered times would leave +-{TIME_LIMIT:g} s")
     points = blended(before, moved, cage.padding)
     if not (np.abs(points) <= COORDINATE_LIMIT).all():
         raise EditError(f"transform: the points would leave +-{COORDINATE_LIMIT:g} m")
