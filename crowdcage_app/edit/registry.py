@@ -233,6 +233,9 @@ class OpSpec:
         unknown = [f.kind for f in self.fields if f.kind not in KINDS]
         if unknown:
             raise ValueError(f"op {self.name!r}: unknown field kind {unknown[0]!r}")
+        arguments = [f.argument for f in self.fields]
+        if len(set(arguments)) != len(arguments):
+            raise ValueError(f"op {self.name!r}: two fields give the same argument")
 
     @property
     def what(self) -> str:
