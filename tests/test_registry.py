@@ -49,6 +49,8 @@ def test_menu_entries_name_fields_their_op_has():
                 assert "cage" in names
             if entry.selection in ("two", "several"):
                 assert "cages" in names
+            if entry.selection == "from_to":
+                assert {"from", "to"} <= names
 
 
 @pytest.mark.parametrize("field, value, message", [

@@ -282,3 +282,31 @@ def test_a_layout_script_in_the_editor_gives_what_the_headless_session_gives(win
     assert messages["warning"] == []
     assert records_equal(window.session.scene, headless.scene)
     assert window.session.history.labels() == headless.history.labels()
+
+
+def test_stitch_from_the_menu_joins_the_first_selected_cage_to_the_second(window, qtbot,
+                                                                          messages):
+    scene = window.session.scene
+    n = scene.n_characters
+    ends = lasso(window, qtbot, rect(73.0, -4.0, 77.0, 4.0))       # where the march ends
+    starts = lasso(window, qtbot, rect(-1.0, -4.0, 3.0, 4.0))      # where it starts
+    window.editor.select([ends, starts])
+    window.actions["stitch"].trigger()
+    accept_dialog(window, qtbot, {"blend": 2.0})
+    assert messages["warning"] == []
+    assert scene.n_characters < n and window.session.history.labels()[-1] == "stitch"
+    validate(scene)
+    assert "joined" in window.statusBar().currentMessage()
+
+
+def test_import_obstacles_from_the_file_menu(window, qtbot, messages, tmp_path, monkeypatch):
+    path = tmp_path / "plaza.wkt"
+    path.write_text("MULTIPOLYGON (((30 -1, 34 -1, 34 1, 30 1, 30 -1)), "
+                    "((40 -1, 44 -1, 44 1, 40 1, 40 -1)))")
+    monkeypatch.setattr(QtWidgets.QFileDialog, "getOpenFileName",
+                        lambda *args, **kwargs: (str(path), ""))
+    n = len(window.session.scene.obstacles)
+    window.actions["import_obstacles"].trigger()
+    settle(window, qtbot)
+    assert len(window.session.scene.obstacles) == n + 2
+    assert messages["warning"] == []

@@ -161,7 +161,8 @@ class MenuEntry:
     selection : str
         What must be selected, and which field it fills: ``"none"``, ``"cage"`` (one
         cage -> ``cage``), ``"each"`` (every selected cage, one op each -> ``cage``),
-        ``"two"`` (exactly two -> ``cages``), ``"several"`` (two or more -> ``cages``).
+        ``"two"`` (exactly two -> ``cages``), ``"several"`` (two or more -> ``cages``),
+        ``"from_to"`` (exactly two, in the order they were selected -> ``from``, ``to``).
     fixed : dict
         Field values the entry sets (``{"keep": "merged"}``).
     ask : tuple of str

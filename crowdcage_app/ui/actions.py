@@ -92,6 +92,9 @@ ACTIONS: tuple[ActionSpec, ...] = (
     ActionSpec("insert", "Insert C&rowd...", "&File", ("Ctrl+Shift+I",),
                "Bring the characters of a .crowd or trajectory file into this scene; they "
                "follow the mouse until a click places them (R turns them)"),
+    ActionSpec("import_obstacles", "Import &Obstacles...", "&File", (),
+               "Add the polygons of a WKT or GeoJSON file as obstacles (a walkable area: its "
+               "holes, and its outline as walls)"),
     ActionSpec("attach_clip", "Attach &Clip...", "&File", (),
                "Give a BVH walk to the selected characters (all if none is selected)"),
     ActionSpec("export_csv", "&CSV...", "&File", ("Ctrl+E",),
@@ -131,6 +134,7 @@ ACTIONS: tuple[ActionSpec, ...] = (
                group="tool", toolbar=True),
     op_action("merge", separator=True), op_action("convert"), op_action("delete"),
     op_action("transform", separator=True), op_action("retime"), op_action("delete_characters"),
+    op_action("stitch"),
     ActionSpec("interactions_keep", "&Keep (Pin the Inside Side)", "&Cage", (),
                "Drags of the selected cage (of new cages if none is selected) keep "
                "interactions its boundary cuts by pinning their inside side (the paper)",

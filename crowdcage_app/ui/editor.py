@@ -268,6 +268,8 @@ class Editor(QtCore.QObject):
         need = {"cage": (n == 1, "select one cage first"),
                 "each": (n >= 1, "select a cage first"),
                 "two": (n == 2, "select exactly two cages (Shift+click the second)"),
+                "from_to": (n == 2, "select the cage the paths end in, then Shift+click the "
+                                    "one where they go on"),
                 "several": (n >= 2, "select two or more cages (Shift+click the others)")}
         ok, hint = need.get(entry.selection, (True, ""))
         if not ok:
@@ -287,6 +289,8 @@ class Editor(QtCore.QObject):
             fields["cage"] = chosen[0]
         elif entry.selection in ("two", "several"):
             fields["cages"] = chosen
+        elif entry.selection == "from_to":
+            fields["from"], fields["to"] = chosen
         return self.run_op(spec.name, fields)
 
     def lasso(self, space: str, polygon: np.ndarray, **fields: Any) -> bool:

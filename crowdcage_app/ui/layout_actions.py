@@ -1,4 +1,4 @@
-"""The window's layout entries: paste, duplicate and insert a crowd.
+"""The window's layout entries: paste, duplicate, insert a crowd, import obstacles.
 
 :class:`LayoutActions` holds their handlers (the action registry of :mod:`.actions`
 names them).  Paste and Insert Crowd... place the group with the mouse
@@ -19,6 +19,7 @@ from .placement_tool import PlacementTool
 
 INSERT_FILTER = ("Crowds and trajectories (*.crowd *.txt *.csv *.sqlite *.usd *.usda *.usdc);;"
                  "All files (*)")
+OBSTACLE_FILTER = "Obstacles (*.wkt *.txt *.geojson *.json);;All files (*)"
 #: Duplicate puts the copy this far beside the original's extent, metres.
 DUPLICATE_GAP_M = 2.0
 PLACING_HINT = "move the group, R turns it (Shift+R back), click to place it, Esc cancels"
@@ -37,7 +38,8 @@ class LayoutActions(QtCore.QObject):
         self._drop: Callable[[np.ndarray, float], None] | None = None
 
     def handlers(self) -> dict[str, Callable]:
-        return {"paste": self.paste, "duplicate": self.duplicate, "insert": self.insert_dialog}
+        return {"paste": self.paste, "duplicate": self.duplicate, "insert": self.insert_dialog,
+                "import_obstacles": self.import_obstacles_dialog}
 
     def close(self) -> None:
         self.placement.stop()
@@ -94,3 +96,11 @@ class LayoutActions(QtCore.QObject):
                                                               "rotate": r}))
 
         return self.window.file_job("Insert", lambda: read_crowd(path), read)
+
+    def import_obstacles_dialog(self) -> None:
+        """File > Import Obstacles...: the ``import_obstacles`` op on the chosen file."""
+        path, _ = QtWidgets.QFileDialog.getOpenFileName(self.window, "Import obstacles", "",
+                                                        OBSTACLE_FILTER)
+        if path:
+            self.window.when_free(
+                lambda: self.window.editor.run_op("import_obstacles", {"file": path}))

@@ -13,7 +13,7 @@ import numpy as np
 from ...scene.stitch import BLEND_RANGE, pair_ends, path_ends, stitch
 from ..commands import ReplaceCharacters
 from ..handles import EditError
-from ..registry import Field, OpSpec, register
+from ..registry import Field, MenuEntry, OpSpec, register
 
 
 def _ends_in(scene, cage, last: bool) -> np.ndarray:
@@ -66,5 +66,8 @@ register(OpSpec(
            doc="seconds between a path's end and the next one's start")),
     "joins paths ending in one cage to paths starting in another (C1 gap fill)",
     prepare=prepare_stitch,
+    menus=(MenuEntry("stitch", "&Stitch...", "&Cage", (),
+                     "Join the paths that end in the first selected cage to those that start "
+                     "in the second", selection="from_to", ask=("blend",)),),
     summary=lambda r: f"{r['joined']} joined, {r['unmatched']['from']} + "
                       f"{r['unmatched']['to']} left unmatched"))
