@@ -341,3 +341,29 @@ def test_a_cancelled_bvh_export_leaves_nothing(window, qtbot, monkeypatch, tmp_p
     settle(window, qtbot)
     assert not folder.exists()
     assert "cancelled" in window.statusBar().currentMessage()
+
+
+def test_pasted_and_deleted_characters_keep_their_skeletons(window, qtbot, monkeypatch):
+    """Adding and removing characters (paste, delete characters) re-poses the new scene."""
+    attach(window, qtbot, monkeypatch)
+    scene = window.scene_data
+    editor = window.editor
+    assert editor.run_op("lasso", {"id": "c1", "polygon": [[18, -4], [32, -4], [32, 4], [18, 4]]})
+    settle(window, qtbot)
+    editor.run_op("copy", {"cage": "c1"})
+    editor.run_op("paste", {"translate": [0, 0.5], "time_offset": 0.3, "id": "c2"})
+    settle(window, qtbot)
+    n = scene.n_characters
+    assert (scene.clip_index[200:] == 0).all() and n > 200
+    preview = window.motion.preview
+    assert preview.frame.revision == scene.revision
+    pos, _, _ = positions_at(scene, window.current_time)
+    hips, chars = drawn_hips(window)
+    assert chars.max() >= 200                     # the pasted walkers are posed too
+    assert np.hypot(*(hips - pos[chars]).T).max() < 0.25
+    editor.run_op("delete_characters", {"cage": "c2"})
+    settle(window, qtbot)
+    pos, _, _ = positions_at(scene, window.current_time)
+    hips, chars = drawn_hips(window)
+    assert scene.n_characters == 200 and chars.max() < 200
+    assert np.hypot(*(hips - pos[chars]).T).max() < 0.25
