@@ -146,3 +146,19 @@ def test_a_crowd_where_everyone_meets_everyone_is_not_planned():
     assert zipper(tracks, 0.5, walkers, neighbours, PARAMS, before=1) is not None
     assert zipper(tracks, 0.5, walkers, neighbours, PARAMS,
                   before=int(PARAMS.crowded * 2) + 1) is None
+
+
+@pytest.mark.parametrize("duration", [0.0, 0.1])
+def test_a_walker_present_for_a_step_or_less_plans_without_a_crash(duration):
+    """One frame, or two a step apart, on a walker's path (the town's zara pieces had
+    them: an IndexError, then a spline through one point).  One frame has nothing to
+    plan and keeps its animation; two are planned like anyone."""
+    scene = make_scene([straight((-8.0, 0.0), (1.3, 0.0), 14.0),
+                        straight((0.0, -8.26), (0.0, 1.3), 14.0),
+                        straight((-1.5, 0.1), (1.0, 0.0), duration, t0=5.0)], fps=10.0)
+    _, plan, _ = run(scene)
+    lone = scene.frames(2)
+    assert (np.diff(plan.times[lone]) > 0).all()
+    if duration == 0.0:
+        assert np.array_equal(plan.times[lone], scene.times[lone])
+        assert np.array_equal(plan.points[lone], scene.points[lone])

@@ -439,6 +439,11 @@ class _Planner:
         t1 = min(float(tracks.last[c]),
                  neighbours.z1[c] + params.lead + params.max_wait / self.catch_up)
         clock = t0 + np.arange(int(np.ceil((t1 - t0) / params.step)) + 1) * params.step
+        if len(clock) < 2:
+            # Present for less than a step (a one-frame track): no pace or lane to plan;
+            # it keeps its animation, and the pushing after the plan parts it.
+            self.planned[c] = True
+            return
         theirs, present = now.at(near[None, :], clock[:, None])            # (T, M)
         their_way, _ = Tracks.build(self.normals.points, self.times, tracks.offsets).at(
             near[None, :], clock[:, None])
@@ -492,7 +497,8 @@ class _Planner:
         if self.obstacles is not None:
             clear = self.obstacles.signed_distance(mine.reshape(-1, 2)).reshape(cost.shape)
             cost += params.hit * np.maximum(0.0, self.radius - clear)
-        ends = np.r_[:self.ends, max(len(clock) - self.ends, self.ends):len(clock)]
+        n, head = len(clock), min(self.ends, len(clock))   # a window shorter than both ends
+        ends = np.r_[:head, max(n - self.ends, head):n]
         cost[np.ix_(ends, np.arange(len(levels)) != self.centre)] = np.inf
         final = np.where(np.arange(len(levels)) == self.centre, 0.0, np.inf)
         # Sideways at most `lateral` times as fast as forward: a waiting walker
