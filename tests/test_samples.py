@@ -1,20 +1,24 @@
 """Sample scenes: sizes, determinism, the shipped files, and what each sample shows."""
 
 import functools
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 import shapely
 from scipy.spatial import cKDTree
 
+from crowdcage_app.edit.quality import min_distance
 from crowdcage_app.scene import samples
 from crowdcage_app.scene.fileformat import load_scene
 from crowdcage_app.scene.model import Scene, records_equal
 from crowdcage_app.scene.paths import rotate90, tangents
 from crowdcage_app.scene.samples import SAMPLES, TABLE2
 from crowdcage_app.scene.validate import validate
+from crowdcage_app.solve.collision_detect import Tracks, detect_collisions
 
-from conftest import SAMPLE_SCENES, SHARED_DATA
+from conftest import REPO, SAMPLE_SCENES, SHARED_DATA
 
 SYNTHETIC = ("march", "crossing", "racing_track", "hopping")
 
@@ -71,8 +75,8 @@ def test_shipped_file_equals_a_fresh_generation(name):
 
 
 def test_script_writes_every_sample_byte_for_byte_the_same_twice(tmp_path, capsys):
-    for out in ("one", "two"):
-        assert samples.main([str(tmp_path / out), "--data", str(SHARED_DATA)]) == 0
+    for out in ("one", "two"):       # the town has its own tests below
+        assert samples.main([str(tmp_path / out), "--data", str(SHARED_DATA), "--no-town"]) == 0
     printed = capsys.readouterr().out
     for name in SAMPLES:
         assert f"{name}.crowd" in printed
@@ -238,3 +242,70 @@ def test_zara_is_the_real_data_with_groups_and_credit(trajectories):
     assert len(scene.spatial) > 100 and len(scene.temporal) == len(scene.spatial)
     assert (scene.temporal.g == 0).all()                     # group members walk in step
     assert scene.names[0] == "ped 0001"
+
+
+# -- town -----------------------------------------------------------------------------
+TOWN_SCRIPT = REPO / "resources" / "town.json"
+
+
+@functools.cache
+def shipped_town() -> Scene:
+    """``sample_scenes/town.crowd`` as shipped (loading validates it); do not modify."""
+    return load_scene(SAMPLE_SCENES / "town.crowd")
+
+
+def test_town_is_made_from_the_script_as_it_is_now():
+    """If this fails, rerun ``python -m crowdcage_app.scene.samples`` and commit town.crowd."""
+    from crowdcage_app.edit.town import script_sha256
+
+    path = SAMPLE_SCENES / "town.crowd"
+    assert path.is_file() and path.stat().st_size < 20e6
+    scene = shipped_town()
+    assert scene.metadata["sample"] == "town" and scene.metadata["script"] == "town.json"
+    assert scene.metadata["script_sha256"] == script_sha256(TOWN_SCRIPT)
+    assert "Lerner" in scene.metadata["credit"]               # zara01 walks in it
+
+
+def test_town_script_assembles_group_clips_and_ends_with_collision_avoidance():
+    ops = json.loads(TOWN_SCRIPT.read_text())["ops"]
+    names = [op["op"] for op in ops]
+    for needed in ("insert", "duplicate", "transform", "retime", "stitch", "add_obstacle",
+                   "lasso", "drag", "release"):
+        assert needed in names, needed
+    assert names.count("drag") >= 2 and names.count("drag") == names.count("release")
+    assert {Path(op["file"]).name for op in ops if op["op"] == "insert"} == {
+        "march.crowd", "crossing.crowd", "hopping.crowd", "zara.crowd"}
+    assert names[-1] == "avoid_collisions" and ops[-1]["radius"] >= 0.4
+
+
+def test_town_has_900_characters_apart_and_out_of_the_buildings():
+    scene = shipped_town()
+    validate(scene)
+    assert scene.n_characters >= 900 and len(scene.cages) == 0
+    assert 4 <= len(scene.obstacles) <= 8
+    # Nobody closer than 0.4 m: exactly at every frame (the solver's definition), and
+    # between frames sampled every 0.2 s (zara's frames are 0.4 s apart).
+    tracks = Tracks.build(scene.points, scene.times, scene.offsets)
+    assert len(detect_collisions(tracks, 0.4)) == 0
+    assert min_distance(scene, step=0.2) >= 0.4
+    buildings = shapely.polygons([scene.obstacles.polygon(o) for o in range(len(scene.obstacles))])
+    assert all(b.is_valid for b in buildings)
+    x, y = scene.points.T
+    assert not any(shapely.contains_xy(b, x, y).any() for b in buildings)
+    # The crowd fills the town: the streets and the plaza between the buildings.
+    xmin, ymin, xmax, ymax = scene.extent()
+    assert xmax - xmin > 120 and ymax - ymin > 120
+
+
+def test_town_reads_the_script_files_relative_to_the_script(tmp_path):
+    from crowdcage_app.edit.town import resolved
+
+    ops = [{"op": "insert", "file": "../sample_scenes/march.crowd", "id": "a"},
+           {"op": "insert", "file": str(tmp_path / "b.crowd")},
+           {"op": "import_obstacles", "file": "walls.wkt"},
+           {"op": "lasso", "polygon": [[0, 0], [1, 0], [1, 1]], "id": "walls.wkt"}]
+    out = resolved(ops, tmp_path / "resources")
+    assert out[0]["file"] == str(tmp_path / "resources" / "../sample_scenes/march.crowd")
+    assert out[1]["file"] == str(tmp_path / "b.crowd")
+    assert out[2]["file"] == str(tmp_path / "resources" / "walls.wkt")
+    assert out[3] == ops[3] and ops[0]["file"] == "../sample_scenes/march.crowd"

@@ -83,8 +83,12 @@ def _check_after(session: EditSession, op: dict[str, Any]) -> None:
 
 
 def run_script(session: EditSession, ops: list[dict[str, Any]],
-               progress: Callable[[int, int], None] | None = None) -> list[dict[str, Any]]:
+               progress: Callable[[int, int], None] | None = None,
+               figures: bool = True) -> list[dict[str, Any]]:
     """Apply ``ops`` in order; return one report entry per op.
+
+    ``figures``: each entry has the :func:`quality_figures` after its op (on a
+    thousand characters they take longer than most ops).
 
     Raises
     ------
@@ -105,7 +109,8 @@ def run_script(session: EditSession, ops: list[dict[str, Any]],
         entry = {"index": k, "op": op["op"], "wall_ms": (time.perf_counter() - start) * 1e3}
         if result is not None:
             entry["result"] = result if not isinstance(result, dict) else dict(result)
-        entry["quality"] = quality_figures(session)
+        if figures:
+            entry["quality"] = quality_figures(session)
         report.append(entry)
         if progress is not None:
             progress(k + 1, len(ops))

@@ -14,6 +14,10 @@ Generators (pure functions, seeded, bit-identical from one call to the next):
 - :func:`table2` -- the scene sizes of the paper's Table 2 (rows a-d, and e = 10 x d),
   built on the fly by the benchmark; :data:`TABLE2` has the counts and cage sizes.
 - :func:`zara` -- UCY "Crowds by Example" zara01 with its groups, through the importer.
+- ``town`` -- the paper's "Small Town": about 1,000 characters from the files above in a
+  town of eight buildings by the edit script ``resources/town.json``
+  (:func:`crowdcage_app.edit.town.town`; the command line runs it, this module does not
+  import the edit layer).
 
 How the sample files are made
 -----------------------------
@@ -21,12 +25,23 @@ How the sample files are made
 hand; from the repository root run::
 
     python -m crowdcage_app.scene.samples [OUT_DIR] [--data ../shared/data]
+                                          [--town resources/town.json | --no-town]
 
-``OUT_DIR`` defaults to ``sample_scenes`` and ``--data`` (the folder holding
-``trajectories/ucy_zara01``) to ``../shared/data``, both relative to the working
-folder.  The script prints the size and build time of each file.  Running it twice
-gives byte-identical files (``save_scene`` fixes the zip timestamps), and
-``tests/test_samples.py`` checks that the shipped files equal a fresh generation.
+``OUT_DIR`` defaults to ``sample_scenes``, ``--data`` (the folder holding
+``trajectories/ucy_zara01``) to ``../shared/data`` and ``--town`` to
+``resources/town.json``, all relative to the working folder.  The script prints the
+size and build time of each file.  Running it twice gives byte-identical files
+(``save_scene`` fixes the zip timestamps), and ``tests/test_samples.py`` checks that
+the shipped files equal a fresh generation.
+
+``town.crowd`` comes last: its script inserts the sample files it names relative to
+its own folder (``../sample_scenes/march.crowd``...), so a run with the default
+``OUT_DIR`` builds it from the files it has just written (with another ``OUT_DIR`` it
+still reads the shipped ones).  Its test checks the shipped file (at least 900
+characters, no pair closer than 0.4 m, nobody inside a building) and that it was made
+from the script as it is now (``metadata["script_sha256"]``) instead of regenerating
+it: the drags and collision solves take seconds, and their last bits may differ
+between CPUs.
 
 Synthetic positions are rounded to the micrometre: ``numpy.sin`` may differ in the last
 bit between CPUs (SIMD code paths), and rounding keeps those differences from reaching
@@ -506,16 +521,29 @@ def sample_generators(data_dir: str | Path) -> dict[str, Callable[[], Scene]]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Regenerate every sample file; prints one line per file (size, build time)."""
+    """Regenerate every sample file, the town last; prints one line per file (size,
+    build time)."""
     parser = argparse.ArgumentParser(prog="python -m crowdcage_app.scene.samples",
                                      description="Regenerate the sample scenes.")
     parser.add_argument("out_dir", nargs="?", type=Path, default=Path("sample_scenes"),
                         help="folder to write <name>.crowd into (default: sample_scenes)")
     parser.add_argument("--data", type=Path, default=Path("../shared/data"),
                         help="folder with trajectories/ucy_zara01 (default: ../shared/data)")
+    town_args = parser.add_mutually_exclusive_group()
+    town_args.add_argument("--town", type=Path, default=None, metavar="SCRIPT",
+                           help="edit script of town.crowd (default: resources/town.json)")
+    town_args.add_argument("--no-town", action="store_true", help="do not write town.crowd")
     args = parser.parse_args(argv)
     args.out_dir.mkdir(parents=True, exist_ok=True)
-    for name, make in sample_generators(args.data).items():
+    makers = sample_generators(args.data)
+    if not args.no_town:
+        def make_town() -> Scene:
+            # The edit layer sits above this one: imported here, by the command line only.
+            from ..edit.town import town
+
+            return town() if args.town is None else town(args.town)
+        makers["town"] = make_town
+    for name, make in makers.items():
         begin = time.perf_counter()
         scene = make()
         built = time.perf_counter() - begin
