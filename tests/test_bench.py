@@ -12,7 +12,8 @@ from crowdcage_app.bench import cli
 from crowdcage_app.bench.rows import bench_row, bench_scene
 from crowdcage_app.scene.samples import TABLE2
 
-TIMES = ("build_ms", "save_ms", "load_ms", "floor_ms", "floor_t_ms", "floor_t32_ms",
+TIMES = ("build_ms", "save_ms", "load_ms", "save_cage_ms", "save_bare_ms", "load_cage_ms",
+         "floor_ms", "floor_t_ms", "floor_t32_ms",
          "setup_ms", "begin_ms", "solve_ms", "update_ms", "frame_ms", "snapback_ms",
          "release_ms", "temporal_snapback_ms", "temporal_snapback_cold_ms", "temporal_qp_ms",
          "laplacian_ms", "laplacian_prefactored_ms", "laplacian_setup_ms")
@@ -45,6 +46,10 @@ def test_json_has_every_figure_for_each_row(report, capsys):
         assert r["temporal_snapback_method"] == "qp"
         assert r["laplacian_unknowns"] == 2 * r["points"] and r["laplacian_factor_nnz"] > 0
         assert r["interactions"] > 0 and r["temporal_points"] > 0
+        # Issue 13's ratio: the dragged scene with its cage against the same scene
+        # without it, saved in the same rounds.
+        assert r["save_cage_ratio"] == r["save_cage_ms"] / r["save_bare_ms"]
+        assert r["file_cage_mb"] > r["file_mb"]
         # The undo step holds one copy of the enclosed points' values (the ones the scene
         # does not have; one cage around everyone) and the cage's mesh: not the gesture.
         values_mb = r["points"] * 2 * 8 / 2**20

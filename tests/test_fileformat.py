@@ -342,3 +342,37 @@ def test_a_save_checks_what_it_writes_and_not_the_coordinates_it_leaves_out(tmp_
     with pytest.raises(SceneError, match=r"cage .*rest: non-finite"):
         save_scene(scene, tmp_path / "other.crowd")
     assert not (tmp_path / "other.crowd").exists()
+
+
+def test_large_arrays_are_written_in_pieces_with_the_same_bytes(tmp_path, monkeypatch):
+    """Arrays above ``WRITEBACK_BYTES`` go out in pieces, the disk started on each
+    (``start_writeback``): the file is byte for byte the one a single write makes."""
+    scene = simple_scene(10, 50)
+    whole, pieces = tmp_path / "whole.crowd", tmp_path / "pieces.crowd"
+    monkeypatch.setattr(fileformat, "WRITEBACK_BYTES", 1 << 40)
+    save_scene(scene, whole)
+    calls = []
+    real = fileformat.start_writeback
+    monkeypatch.setattr(fileformat, "start_writeback", lambda fh: (calls.append(fh), real(fh)))
+    monkeypatch.setattr(fileformat, "WRITEBACK_BYTES", 100)
+    save_scene(scene, pieces)
+    assert pieces.read_bytes() == whole.read_bytes()
+    assert records_equal(load_scene(pieces), scene)
+    # points: 500 x 2 float64 = 8,000 bytes, 80 pieces; times 4,000 bytes, 40.
+    assert len(calls) >= 120 and all(fh is calls[0] for fh in calls)
+
+
+def test_start_writeback_is_only_a_hint(tmp_path):
+    import io
+
+    from crowdcage_app.scene.atomic import start_writeback
+
+    start_writeback(io.BytesIO(b"no descriptor"))
+    path = tmp_path / "f.bin"
+    with open(path, "wb") as fh:
+        fh.write(b"x" * 100_000)
+        start_writeback(fh)
+    start_writeback(fh)                   # closed
+    with open(path, "rb") as fh:          # read-only: the kernel may refuse, not raise
+        start_writeback(fh)
+    assert path.read_bytes() == b"x" * 100_000

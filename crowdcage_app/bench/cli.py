@@ -60,7 +60,8 @@ def targets(results: Sequence[dict]) -> list[dict]:
 
     Row (d): ``frame_ms <= 2 floor_ms + 1``, ``laplacian_ms >= 50 frame_ms``,
     ``snapback_ms <= 10 frame_ms`` and ``temporal_snapback_ms < 1``; row (e):
-    ``frame_ms <= 33``.  Rows a-c have none (on them a frame is well under a
+    ``frame_ms <= 33`` and a save with its cage at most 1.5 times the save of the same
+    scene without it (``save_cage_ratio``, the two saved in alternation).  Rows a-c have none (on them a frame is well under a
     millisecond, and the snapback costs what it costs for their cage size).
 
     Returns
@@ -86,6 +87,8 @@ def targets(results: Sequence[dict]) -> list[dict]:
         frame = r["frame_ms"]
         if r["row"] == "e":
             check(r, "frame_ms <= 33", frame, 33.0)
+            if "save_cage_ratio" in r:
+                check(r, "save_cage_ms <= 1.5 * save_bare_ms", r["save_cage_ratio"], 1.5)
         if r["row"] != "d":
             continue
         check(r, "frame_ms <= 2 * floor_ms + 1", frame, 2 * r["floor_ms"] + 1)

@@ -56,8 +56,17 @@ milliseconds, each the median over ``repeat`` runs in this process:
 ``save_ms``, ``load_ms``, ``file_mb``
     The scene file (without cages) written and read, and its size.
 ``save_cage_ms``, ``load_cage_ms``, ``file_cage_mb``
-    The same with the dragged cage around everyone (at most :data:`FILE_REPEAT` runs):
-    the file keeps the points' rest locations, and a load computes their coordinates.
+    The same with the dragged cage around everyone (loads: at most :data:`FILE_REPEAT`
+    runs): the file keeps the points' rest locations, and a load computes their
+    coordinates.
+``save_bare_ms``, ``save_cage_ratio``
+    The same dragged scene saved without its cage, one save of each per round with
+    ``save_cage_ms`` (the order alternating), and ``save_cage_ms / save_bare_ms``: the
+    target of issue 13, a row (e) scene with a cage saves in at most 1.5x the time of
+    the same scene without it.  Not ``save_ms``: that one is taken minutes earlier, on
+    the scene before the drags, and a save's time follows the machine's state of the
+    moment (the disk's flush, the freeing of the replaced file, the first touch of
+    page-cache memory), so a ratio of the two compared two moments as much as two files.
 
 Frames and updates are timed in one loop, one of each per round, so that they see
 the same (shared, noisy) machine; the floors in a loop of their own after them.
@@ -72,6 +81,7 @@ per second.
 
 from __future__ import annotations
 
+import dataclasses
 import gc
 import statistics
 import tempfile
@@ -98,7 +108,7 @@ STRETCH = 0.6
 WARMUP_FRAMES = 10
 
 
-#: Most runs of the file figures with a cage (a load at row e computes 92 M coordinates).
+#: Most loads of the file with a cage (a load at row e computes 92 M coordinates).
 FILE_REPEAT = 3
 
 def median_ms(fn: Callable[[], object], repeat: int) -> float:
@@ -166,13 +176,38 @@ def stretch_handles(scene: Scene, boundary: np.ndarray) -> tuple[list[dict], lis
     return handles, pins
 
 
-def _files(scene: Scene, row: str, repeat: int, suffix: str = "") -> dict:
-    """``save_ms``, ``load_ms`` and ``file_mb`` (keys ending in ``suffix``)."""
+def _files(scene: Scene, row: str, repeat: int) -> dict:
+    """``save_ms``, ``load_ms`` and ``file_mb``."""
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / f"table2_{row}.crowd"
-        out = {f"save{suffix}_ms": median_ms(lambda: save_scene(scene, path), repeat),
-               f"load{suffix}_ms": median_ms(lambda: load_scene(path), repeat),
-               f"file{suffix}_mb": path.stat().st_size / 1e6}
+        out = {"save_ms": median_ms(lambda: save_scene(scene, path), repeat),
+               "load_ms": median_ms(lambda: load_scene(path), repeat),
+               "file_mb": path.stat().st_size / 1e6}
+    return out
+
+
+def _cage_files(scene: Scene, row: str, repeat: int) -> dict:
+    """``save_cage_ms`` and ``save_bare_ms`` timed in one loop, one save of each per
+    round, so that both see the same machine (the order alternates: neither always
+    follows the other's write); ``save_cage_ratio``; ``load_cage_ms`` (at most
+    :data:`FILE_REPEAT` runs, each computes the coordinates) and ``file_cage_mb``."""
+    bare = dataclasses.replace(scene, cages=[])
+    with tempfile.TemporaryDirectory() as folder:
+        caged_path = Path(folder) / f"table2_{row}_cage.crowd"
+        bare_path = Path(folder) / f"table2_{row}.crowd"
+        times: dict[str, list[float]] = {"cage": [], "bare": []}
+        for k in range(repeat):
+            pair = [("cage", scene, caged_path), ("bare", bare, bare_path)]
+            for name, saved, path in (pair if k % 2 == 0 else pair[::-1]):
+                start = time.perf_counter()
+                save_scene(saved, path)
+                times[name].append((time.perf_counter() - start) * 1e3)
+        cage_ms, bare_ms = (statistics.median(times[name]) for name in ("cage", "bare"))
+        out = {"save_cage_ms": cage_ms, "save_bare_ms": bare_ms,
+               "save_cage_ratio": cage_ms / bare_ms,
+               "load_cage_ms": median_ms(lambda: load_scene(caged_path),
+                                         min(repeat, FILE_REPEAT)),
+               "file_cage_mb": caged_path.stat().st_size / 1e6}
     return out
 
 
@@ -362,7 +397,7 @@ def bench_row(row: str, repeat: int) -> dict:
     rest = scene.copy()
     spatial, handles, pins, boundary = _spatial(scene, m, repeat)
     result.update(spatial)
-    result.update(_files(scene, row, min(repeat, FILE_REPEAT), "_cage"))   # the dragged cage
+    result.update(_cage_files(scene, row, repeat))   # the dragged cage
     del scene
     gc.collect()
     result.update(_laplacian(rest, handles, pins, boundary, repeat))

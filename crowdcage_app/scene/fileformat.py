@@ -10,6 +10,10 @@ is about 6 MB and loads as fast as the disk reads it.
 Saving is atomic: the zip is written to a temporary file in the target's folder,
 flushed and fsynced, then renamed over the target, so a crash, a full disk or an
 exception mid-save leaves the previous file as it was and no temporary file behind.
+Arrays larger than :data:`WRITEBACK_BYTES` are written in pieces, the kernel asked to
+start writing each to the disk at once, so that the disk works while the next piece
+is checksummed and copied (row e: 13 ms off a 160 ms save, 17 ms off one of 240 ms
+with a cage); the file's bytes are the same.
 """
 
 from __future__ import annotations
@@ -20,12 +24,12 @@ import json
 import os
 import zipfile
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
 from .. import __version__
-from .atomic import atomic_write
+from .atomic import atomic_write, start_writeback
 from .limits import InputError, check_npy_header, json_loads
 from .model import Cage, Clip, Obstacles, Scene, SceneError, SpatialInteractions, TemporalInteractions
 from .validate import validate
@@ -40,6 +44,10 @@ MANIFEST = "manifest.json"
 _MAX_EXPANSION = 100
 # A fixed timestamp makes the same scene produce the same bytes (diffable sample files).
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+#: Arrays larger than this are written in pieces of this size, the disk set to work on
+#: each (:func:`~crowdcage_app.scene.atomic.start_writeback`) while the next is
+#: checksummed and copied, so the fsync that ends a save waits less.
+WRITEBACK_BYTES = 16 * 2**20
 _RECORDS = {cls.__name__: cls for cls in
             (Scene, SpatialInteractions, TemporalInteractions, Obstacles, Clip, Cage)}
 
@@ -186,16 +194,24 @@ def _write_zip(fh, manifest: dict, arrays: dict[str, np.ndarray]) -> None:
                     json.dumps(manifest, indent=1, allow_nan=False))
         for name, arr in arrays.items():
             with zf.open(zipfile.ZipInfo(name, _ZIP_DATE), "w", force_zip64=True) as out:
-                _write_npy(out, arr)
+                _write_npy(out, arr, lambda: start_writeback(fh))
 
 
-def _write_npy(out, arr: np.ndarray) -> None:
+def _write_npy(out, arr: np.ndarray, written: Callable[[], None] | None = None) -> None:
     """``arr`` in ``.npy`` form, the bytes ``np.save`` writes: its header, then its data
-    in one write of the array's own memory (``write_array`` copies it in 16 MiB pieces
-    into a stream that is not a file)."""
+    straight from the array's own memory (``write_array`` copies it in 16 MiB pieces
+    into a stream that is not a file), in one write, or when ``written`` is given and
+    the data are larger than :data:`WRITEBACK_BYTES`, in pieces of that size with a
+    call of ``written()`` after each."""
     arr = np.ascontiguousarray(arr)
     np.lib.format.write_array_header_1_0(out, np.lib.format.header_data_from_array_1_0(arr))
-    out.write(memoryview(arr.reshape(-1).view(np.uint8)))
+    data = memoryview(arr.reshape(-1).view(np.uint8))
+    if written is None or len(data) <= WRITEBACK_BYTES:
+        out.write(data)
+        return
+    for start in range(0, len(data), WRITEBACK_BYTES):
+        out.write(data[start:start + WRITEBACK_BYTES])
+        written()
 
 
 # -- loading --------------------------------------------------------------------------
