@@ -310,3 +310,62 @@ def test_import_obstacles_from_the_file_menu(window, qtbot, messages, tmp_path, 
     settle(window, qtbot)
     assert len(window.session.scene.obstacles) == n + 2
     assert messages["warning"] == []
+
+
+def draw(view, points, modifiers=QtCore.Qt.KeyboardModifier.NoModifier, before_release=None):
+    """An open stroke through data ``points``; ``before_release()`` runs before the release."""
+    pts = [to_pixel(view, x, y) for x, y in points]
+    move(view, pts[0], buttons=NO_BUTTON)
+    press(view, pts[0], modifiers)
+    for p in pts[1:]:
+        move(view, p, modifiers)
+    if before_release is not None:
+        before_release()
+    release(view, pts[-1], modifiers)
+
+
+BEND = [(x, 12.0 * (x / 75.0) ** 2) for x in np.linspace(0.0, 75.0, 40)]
+
+
+def test_follow_tool_previews_while_drawing_and_applies_on_release(window, qtbot, messages):
+    scene = window.session.scene
+    cage_id = lasso(window, qtbot, rect(-1.0, -4.0, 77.0, 4.0))
+    window.spatial.setRange(xRange=(-5, 80), yRange=(-10, 20), padding=0)
+    key(window, Key.Key_W)
+    assert window.tools.tool == "follow"
+    follow = window.tools.follow
+    assert len(follow.guide.getData()[0]) > 2          # the centreline it follows now
+    before = scene.copy()
+    seen = []
+
+    def previewed():
+        qtbot.waitUntil(lambda: len(follow.preview.getData()[0]) > 0, timeout=10_000)
+        seen.append(follow.preview.getData()[1].max())
+
+    draw(window.spatial, BEND, SHIFT, previewed)
+    settle(window, qtbot)
+    assert messages["warning"] == []
+    assert seen and seen[0] > 5.0                      # the preview bent up with the stroke
+    assert window.session.history.labels() == ["lasso", "follow"]
+    index = window.session.cage(cage_id).point_indices
+    assert scene.points[index, 1].max() > 8.0 and len(follow.preview.getData()[0]) == 0
+    validate(scene)
+    key(window, Key.Key_Z, CTRL)
+    assert records_equal(scene.points, before.points) and records_equal(scene.times, before.times)
+
+
+def test_follow_tool_from_then_to_and_esc_forgets_the_from(window, qtbot, messages):
+    lasso(window, qtbot, rect(-1.0, -4.0, 77.0, 4.0))
+    window.spatial.setRange(xRange=(-5, 80), yRange=(-10, 20), padding=0)
+    key(window, Key.Key_W)
+    follow = window.tools.follow
+    straight_line = [(x, 0.0) for x in np.linspace(0.0, 75.0, 20)]
+    draw(window.spatial, straight_line)
+    assert follow.source is not None and window.session.history.labels() == ["lasso"]
+    key(window, Key.Key_Escape)
+    assert follow.source is None
+    draw(window.spatial, straight_line)
+    draw(window.spatial, BEND)
+    settle(window, qtbot)
+    assert window.session.history.labels() == ["lasso", "follow"]
+    assert follow.source is None and messages["warning"] == []

@@ -132,6 +132,9 @@ ACTIONS: tuple[ActionSpec, ...] = (
     ActionSpec("tool_obstacle", "&Obstacle", "&Tools", ("O",),
                "Draw an obstacle; click one to select it, drag it to move it, Delete removes it",
                group="tool", toolbar=True),
+    ActionSpec("tool_follow", "&Follow a Path", "&Tools", ("W",),
+               "The selected group walks along a curve: Shift+draw where it goes; or draw the "
+               "curve it follows now, then where it goes", group="tool", toolbar=True),
     op_action("merge", separator=True), op_action("convert"), op_action("delete"),
     op_action("transform", separator=True), op_action("retime"), op_action("delete_characters"),
     op_action("stitch"),

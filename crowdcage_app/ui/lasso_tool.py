@@ -41,6 +41,9 @@ class LassoTool(QtCore.QObject):
 
     Signals
     -------
+    changed(object)
+        The gesture so far, ``(q, 2)`` float64, after each point it gains (a tool
+        previewing what the line would do: pyqtgraph ROI's changed / finished).
     finished(object)
         ``(q, 2)`` float64 array of data coordinates, ``q >= 3`` for a lasso
         (``closed=True``; the first point is not repeated) and ``q >= 2`` for a cut.
@@ -56,6 +59,7 @@ class LassoTool(QtCore.QObject):
         for the caller to read in its ``finished`` slot.
     """
 
+    changed = QtCore.Signal(object)
     finished = QtCore.Signal(object)
     cancelled = QtCore.Signal()
 
@@ -190,6 +194,7 @@ class LassoTool(QtCore.QObject):
         self._pixels.append((x, y))
         self._data.append(self._to_data(pos))
         self._redraw()
+        self.changed.emit(self.points())
 
     def _redraw(self) -> None:
         data = self.points()

@@ -26,6 +26,23 @@ _LEFT = QtCore.Qt.MouseButton.LeftButton
 _RIGHT = QtCore.Qt.MouseButton.RightButton
 
 
+def enclosed_paths(scene, cage, max_points: int | None = None
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The parts of the paths inside ``cage``, as paths: ``points (q, 2)``, their CSR
+    ``offsets`` (one path per run of consecutive enclosed frames) and ``rows (q,)``, their
+    positions in ``cage.point_indices``; every ``stride``-th point (and each run's ends)
+    when there are more than ``max_points``."""
+    index = cage.point_indices
+    character = np.searchsorted(scene.offsets, index, side="right") - 1
+    starts = np.r_[True, (np.diff(index) != 1) | (np.diff(character) != 0)]
+    ends = np.r_[starts[1:], True]
+    stride = 1 if max_points is None else max(1, int(np.ceil(len(index) / max_points)))
+    keep = starts | ends
+    keep[::stride] = True
+    rows = np.flatnonzero(keep)
+    return scene.points[index[rows]], np.r_[np.flatnonzero(starts[rows]), len(rows)], rows
+
+
 class Ghost:
     """A group's paths drawn in a plot, moved by a similarity transform without redrawing.
 

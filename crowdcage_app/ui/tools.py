@@ -8,6 +8,7 @@
   interior point handle.
 - ``obstacle`` (O): draw an obstacle in the spatial view, click one to select it, drag
   it, Delete removes it (:mod:`.obstacle_tool`).
+- ``follow`` (W): draw the curve the selected group walks along (:mod:`.follow_tool`).
 
 With ``select``, the one selected spatial cage also shows the transform gizmo
 (:mod:`.transform_gizmo`): move, turn and scale its group.
@@ -24,12 +25,15 @@ from PySide6 import QtCore
 
 from .drag_controller import DragController
 from .editor import Editor
+from .follow_tool import FollowTool
 from .lasso_tool import LassoTool
 from .obstacle_tool import ObstacleTool
 from .transform_gizmo import TransformGizmo
 
-TOOLS = ("select", "lasso", "append", "crop", "cut", "pin", "obstacle")
-LINE_TOOLS = ("lasso", "append", "crop", "cut", "obstacle")
+TOOLS = ("select", "lasso", "append", "crop", "cut", "pin", "obstacle", "follow")
+LINE_TOOLS = ("lasso", "append", "crop", "cut", "obstacle", "follow")
+#: Tools drawn in the spatial view only.
+SPATIAL_TOOLS = ("obstacle", "follow")
 _LEFT = QtCore.Qt.MouseButton.LeftButton
 _SHIFT = QtCore.Qt.KeyboardModifier.ShiftModifier
 
@@ -62,11 +66,13 @@ class ToolController(QtCore.QObject):
             layer.handle_clicked.connect(self._handle_clicked)
         self.gizmo = TransformGizmo(editor, self)
         self.obstacles = ObstacleTool(editor, self)
+        self.follow = FollowTool(editor, self.lassos["spatial"], self)
 
     def close(self) -> None:
         """Stop listening to the views (the editor is going away)."""
         self.gizmo.close()
         self.obstacles.close()
+        self.follow.close()
         for lasso in self.lassos.values():
             lasso.deactivate()
         for view, slot in self._clicks:
@@ -79,10 +85,12 @@ class ToolController(QtCore.QObject):
             raise ValueError(f"unknown tool {tool!r}: one of {', '.join(TOOLS)}")
         self.tool = tool
         for space, lasso in self.lassos.items():
-            lasso.closed = tool != "cut"
-            lasso.set_active(tool in LINE_TOOLS and (tool != "obstacle" or space == "spatial"))
+            lasso.closed = tool not in ("cut", "follow")
+            lasso.set_active(tool in LINE_TOOLS and (tool not in SPATIAL_TOOLS
+                                                     or space == "spatial"))
         # After the lasso: presses inside an obstacle reach the tool first.
         self.obstacles.set_active(tool == "obstacle")
+        self.follow.set_active(tool == "follow")
         for layer in self.editor.layers.values():
             layer.set_interactive(tool in ("select", "pin"))
         self.drags.enabled = tool == "select"
@@ -98,6 +106,9 @@ class ToolController(QtCore.QObject):
         editor = self.editor
         if self.tool == "obstacle":
             self.obstacles.add(line)
+            return
+        if self.tool == "follow":
+            self.follow.finish(line)
             return
         {"lasso": editor.lasso, "append": editor.append, "crop": editor.crop,
          "cut": editor.cut}[self.tool](space, line)

@@ -17,7 +17,7 @@ import pyqtgraph as pg
 from PySide6 import QtCore, QtWidgets
 
 from . import style
-from .placement_tool import Ghost
+from .placement_tool import Ghost, enclosed_paths
 
 #: The ring's radius as a multiple of the cage's farthest vertex from the centre.
 RING_SCALE = 1.2
@@ -151,15 +151,11 @@ class TransformGizmo(QtCore.QObject):
         return kind in (_Ev.MouseButtonPress, _Ev.MouseButtonDblClick)
 
     def _begin(self, mode: str, event) -> None:
-        scene = self.editor.session.scene
         cage = self.editor.session.cage(self.cage_id)
-        index = cage.point_indices
-        char = np.searchsorted(scene.offsets, index, side="right") - 1
-        breaks = np.flatnonzero((np.diff(index) != 1) | (np.diff(char) != 0)) + 1
+        paths, offsets, _ = enclosed_paths(self.editor.session.scene, cage)
         outline = np.vstack([cage.current_boundary, cage.current_boundary[:1]])
-        points = np.vstack([scene.points[index], outline])
-        offsets = np.r_[0, breaks, len(index), len(points)]
-        self._ghost = Ghost(self.plot, points, offsets, self.centre)
+        points = np.vstack([paths, outline])
+        self._ghost = Ghost(self.plot, points, np.r_[offsets, len(points)], self.centre)
         self.mode = "scale" if mode == "rotate" and event.modifiers() & _SHIFT else mode
         self._start = self._data(event.position())
         self._values = ((0.0, 0.0), 0.0, 1.0)
