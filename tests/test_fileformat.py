@@ -13,7 +13,8 @@ from hypothesis import HealthCheck, given, settings
 from crowdcage_app.edit.session import EditSession
 from crowdcage_app.scene import fileformat
 from crowdcage_app.scene.fileformat import FORMAT_VERSION, SceneFileError, load_scene, save_scene
-from crowdcage_app.scene.model import SceneError, records_equal
+from crowdcage_app.scene.model import (SceneError, SpatialInteractions, TemporalInteractions,
+                                        records_equal)
 
 from strategies import scenes, simple_scene
 
@@ -338,7 +339,10 @@ def test_a_save_checks_what_it_writes_and_not_the_coordinates_it_leaves_out(tmp_
     path = tmp_path / "caged.crowd"
     save_scene(scene, path)
     assert np.array_equal(load_scene(path).cages[0].mvc, good)
-    session.cage(cage_id).rest[0, 0] = np.nan      # written: refused, nothing saved
+    # Cages are values (a save checks each once): a cage with a bad rest is a new value.
+    rest = session.cage(cage_id).rest.copy()
+    rest[0, 0] = np.nan                            # written: refused, nothing saved
+    scene.cages = [dataclasses.replace(session.cage(cage_id), rest=rest)]
     with pytest.raises(SceneError, match=r"cage .*rest: non-finite"):
         save_scene(scene, tmp_path / "other.crowd")
     assert not (tmp_path / "other.crowd").exists()
@@ -376,3 +380,38 @@ def test_start_writeback_is_only_a_hint(tmp_path):
     with open(path, "rb") as fh:          # read-only: the kernel may refuse, not raise
         start_writeback(fh)
     assert path.read_bytes() == b"x" * 100_000
+
+
+def test_a_cage_is_checked_once_per_scene_size_and_not_kept_alive(monkeypatch):
+    """Autosaves of a big crowd check an unchanged cage once, not every minute."""
+    import gc
+    import importlib
+
+    from crowdcage_app.geometry.cage_build import build_cage
+    from crowdcage_app.scene.samples import march
+
+    validate_module = importlib.import_module("crowdcage_app.scene.validate")
+
+    scene = march()
+    scene.cages = [build_cage("c1", "spatial", np.array([[0, -10], [20, -10], [20, 10], [0, 10]]),
+                              scene.points, offsets=scene.offsets)]
+    calls = []
+    real = validate_module.check_cage
+    monkeypatch.setattr(validate_module, "check_cage",
+                        lambda *args, **kwargs: calls.append(args[1:3]) or real(*args, **kwargs))
+    validate_module.validate(scene)
+    validate_module.validate(scene)
+    assert calls == [(scene.n_points, scene.n_characters)]
+    smaller = dataclasses.replace(scene, offsets=scene.offsets[:2].copy(),
+                                  points=scene.points[:scene.offsets[1]].copy(),
+                                  times=scene.times[:scene.offsets[1]].copy(), names=scene.names[:1],
+                                  ids=scene.ids[:1], fps=scene.fps[:1], clip_index=None,
+                                  clip_phase=None, track_rows=None,
+                                  spatial=SpatialInteractions(), temporal=TemporalInteractions())
+    with pytest.raises(SceneError, match="point_indices"):   # the same cage, fewer points
+        validate_module.validate(smaller)
+    assert len(calls) == 2
+    assert fileformat._for_file(scene.cages[0]) is fileformat._for_file(scene.cages[0])
+    scene.cages, smaller.cages = [], []
+    gc.collect()
+    assert len(validate_module._checked_cages) == 0 and len(fileformat._file_forms) == 0

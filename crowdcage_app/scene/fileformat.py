@@ -22,6 +22,7 @@ import dataclasses
 import io
 import json
 import os
+import weakref
 import zipfile
 from pathlib import Path
 from typing import Any, Callable
@@ -136,7 +137,20 @@ def _for_file(cage: Cage) -> Cage:
     """The cage as the file keeps it: without ``mvc`` where it can be derived (and then
     without ``padding`` when it is 1 everywhere), and its ``point_indices`` as runs
     ``(r, 2)`` of (first, count) where that is shorter (the enclosed points are runs of
-    consecutive frames)."""
+    consecutive frames).  Made once per cage (a value, never changed once built)."""
+    stored = _file_forms.get(cage)
+    if stored is None:
+        stored = _file_form(cage)
+        if stored is not cage:          # the cage itself as its value would never go
+            _file_forms[cage] = stored
+    return stored
+
+
+#: The file form of each cage saved so far.
+_file_forms: "weakref.WeakKeyDictionary[Cage, Cage]" = weakref.WeakKeyDictionary()
+
+
+def _file_form(cage: Cage) -> Cage:
     if _derivable(cage):
         cage = dataclasses.replace(cage, mvc=np.zeros((0, cage.mvc.shape[1])))
         # The padding follows from the rest locations and the run depths; without

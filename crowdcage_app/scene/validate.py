@@ -6,6 +6,8 @@ one is to blame, the character, so a broken file or importer says what is wrong.
 
 from __future__ import annotations
 
+import weakref
+
 from collections.abc import Collection
 from typing import Any
 
@@ -139,8 +141,17 @@ def validate(scene: Scene, derived: Collection[str] = ()) -> Scene:
         if cage.id in seen:
             raise SceneError(f"cages: id {cage.id!r} is used more than once")
         seen.add(cage.id)
-        check_cage(cage, p, n, values_of_mvc=cage.id not in derived)
+        values_of_mvc = cage.id not in derived
+        # A cage is a value, never changed once built: checked once for a scene of its
+        # size (an autosave of a big crowd checks its cage every minute otherwise).
+        if _checked_cages.get(cage) not in ((p, n, values_of_mvc), (p, n, True)):
+            check_cage(cage, p, n, values_of_mvc=values_of_mvc)
+            _checked_cages[cage] = (p, n, values_of_mvc)
     return scene
+
+
+#: The cages :func:`check_cage` passed, with the scene sizes and the mvc check they passed.
+_checked_cages: "weakref.WeakKeyDictionary[Cage, tuple[int, int, bool]]" = weakref.WeakKeyDictionary()
 
 
 def _check_interactions(kind: str, inter: Any, scene: Scene) -> None:
