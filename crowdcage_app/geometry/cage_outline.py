@@ -37,6 +37,8 @@ DEFAULT_CONCAVITY = 0.3
 # representative (0.1-0.5 s for the biggest selections of a 600-character crowd).
 _THIN = 20000
 _CELL = 1.0 / 8.0
+#: At most this many representatives go to the hull (the grid grows coarser past it).
+_MAX_REPS = 100_000
 _FINE_CELL = 1e-6
 _MAX_TRIES = 40
 _STARTS = 8   # starting points tried along the outline, a fraction of an edge apart
@@ -57,7 +59,7 @@ def point_hull(points: np.ndarray, margin: float = DEFAULT_MARGIN,
         k >= 1, finite.
     margin : float
         Sets the thinning cell (margin / 8 above 20,000 points, else near-duplicates
-        only).
+        only; coarser where that leaves more than ``_MAX_REPS`` cells).
     concavity : float
         shapely's concave hull ratio.
 
@@ -71,7 +73,14 @@ def point_hull(points: np.ndarray, margin: float = DEFAULT_MARGIN,
         Largest distance from a point to its representative: offsetting ``hull`` by
         ``d + slack`` keeps every point ``d`` inside.
     """
-    reps, slack = _thin(points, (_CELL if len(points) > _THIN else _FINE_CELL) * margin)
+    cell = (_CELL if len(points) > _THIN else _FINE_CELL) * margin
+    reps, slack = _thin(points, cell)
+    while len(reps) > _MAX_REPS:
+        # A coarser grid for the biggest selections: the hull's triangulation grows
+        # faster than its points (a temporal lasso of the 1.15 M middle frames of Table 2
+        # row e left 9 10^5 cells: 337 s).  The larger slack goes into the clearance.
+        cell *= 1.05 * np.sqrt(len(reps) / _MAX_REPS)
+        reps, slack = _thin(points, cell)
     reps = shapely.multipoints(reps)
     return shapely.concave_hull(reps, ratio=float(concavity)), reps, slack
 
