@@ -59,6 +59,6 @@ register(OpSpec(
      JITTER),
     "shifts the cage's frames in time and changes their speed (padding-blended)",
     prepare=prepare_retime, job=False,
-    menus=(MenuEntry("retime", "Re&time...", "&Cage", ("Ctrl+R",),
+    menus=(MenuEntry("retime", "Reti&me...", "&Cage", ("Ctrl+R",),
                      "Shift the selected cage's frames in time and change their speed",
                      selection="cage", ask=("shift", "speed")),)))

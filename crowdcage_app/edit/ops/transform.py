@@ -76,6 +76,6 @@ register(OpSpec(
      JITTER),
     "moves, rotates and scales the cage's points (padding-blended where paths leave it)",
     prepare=prepare_transform, job=False,
-    menus=(MenuEntry("transform", "&Transform...", "&Cage", ("Ctrl+T",),
+    menus=(MenuEntry("transform", "Trans&form...", "&Cage", ("Ctrl+T",),
                      "Move, rotate and scale the selected cage's characters by exact numbers",
                      selection="cage", ask=("translate", "rotate", "scale")),)))
