@@ -78,9 +78,12 @@ def point_hull(points: np.ndarray, margin: float = DEFAULT_MARGIN,
     while len(reps) > _MAX_REPS:
         # A coarser grid for the biggest selections: the hull's triangulation grows
         # faster than its points (a temporal lasso of the 1.15 M middle frames of Table 2
-        # row e left 9 10^5 cells: 337 s).  The larger slack goes into the clearance.
+        # row e left 9 10^5 cells: 337 s).  The representatives are thinned again, not
+        # all the points (row f: 5 s a pass); a point is within the sum of the two
+        # slacks of its new representative, and the slack goes into the clearance.
         cell *= 1.05 * np.sqrt(len(reps) / _MAX_REPS)
-        reps, slack = _thin(points, cell)
+        reps, more = _thin(reps, cell)
+        slack += more
     reps = shapely.multipoints(reps)
     return shapely.concave_hull(reps, ratio=float(concavity)), reps, slack
 
