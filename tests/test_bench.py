@@ -9,12 +9,13 @@ import sys
 import pytest
 
 from crowdcage_app.bench import cli
+from crowdcage_app.bench import rows as bench_rows
 from crowdcage_app.bench.rows import bench_row, bench_scene
 from crowdcage_app.scene.samples import TABLE2
 
 TIMES = ("build_ms", "save_ms", "load_ms", "save_cage_ms", "save_bare_ms", "load_cage_ms",
          "floor_ms", "floor_t_ms", "floor_t32_ms",
-         "setup_ms", "begin_ms", "solve_ms", "update_ms", "frame_ms", "snapback_ms",
+         "lasso_ms", "begin_ms", "solve_ms", "update_ms", "frame_ms", "snapback_ms",
          "release_ms", "temporal_snapback_ms", "temporal_snapback_cold_ms", "temporal_qp_ms",
          "laplacian_ms", "laplacian_prefactored_ms", "laplacian_setup_ms")
 
@@ -54,7 +55,15 @@ def test_json_has_every_figure_for_each_row(report, capsys):
         # does not have; one cage around everyone) and the cage's mesh: not the gesture.
         values_mb = r["points"] * 2 * 8 / 2**20
         assert values_mb <= r["undo_mb_per_drag"] <= values_mb + 0.1
-    assert data["targets"] == []      # targets are on rows d and e
+        # Peak memory: of editing the row (its three steps), and of the whole row.
+        steps = r["peak_rss_by_step_mb"]
+        edit_steps = ("build", "lasso", "drag")
+        assert r["peak_rss_mb"] == max(r[f"{s}_peak_rss_mb"] for s in edit_steps)
+        assert r["peak_rss_mb"] > 0 and r["start_rss_mb"] > 0
+        assert r["bench_peak_rss_mb"] >= max(steps.values()) >= r["peak_rss_mb"]
+        assert set(steps) >= {"build", "files", "temporal", "lasso", "drag", "cage_saves",
+                              "cage_loads", "floors", "laplacian"}
+    assert data["targets"] == []      # targets are on rows d, e and f
 
 
 def test_targets_are_judged_on_rows_d_and_e():
@@ -70,6 +79,53 @@ def test_targets_are_judged_on_rows_d_and_e():
         ("e", "frame_ms <= 33"): False,
     }
     assert all(t["ratio"] > 0 for t in checks)
+
+
+def test_row_f_is_ten_times_row_e_with_its_own_targets():
+    # Issue 16's row, judged without building it (23 M points).
+    e, f = TABLE2["e"], TABLE2["f"]
+    assert (f["characters"], f["points"], f["cage_vertices"]) == (
+        10 * e["characters"], 10 * e["points"], e["cage_vertices"]) == (60_000, 23_060_000, 40)
+    assert "f" not in cli.DEFAULT_ROWS and bench_rows.SKIPPED["f"] == ("temporal", "laplacian")
+    row = {"row": "f", "frame_ms": 500.0, "floor_t32_ms": 260.0, "peak_rss_mb": 13_000.0,
+           "lasso_ms": 9_000.0}
+    checks = {t["target"]: t for t in cli.targets([row])}
+    assert list(checks) == ["frame_ms <= 2 * floor_t32_ms + 1",
+                            "peak_rss_mb <= 12288 (12 GiB)", "lasso_ms <= 10000"]
+    frame, peak, lasso = checks.values()
+    assert frame["met"] and frame["limit"] == 521.0 and frame["ratio"] == 500.0 / 521.0
+    assert not peak["met"] and peak["limit"] == 12 * 1024 and peak["ratio"] > 1
+    assert lasso["met"] and lasso["ratio"] == 0.9
+    assert cli._target_line(peak).endswith(": MISSED")
+
+
+def test_skipped_figures_are_left_out_and_print_a_dash(monkeypatch):
+    monkeypatch.setattr(bench_rows, "SKIPPED", {"a": ("temporal", "laplacian")})
+    r = bench_row("a", 1)
+    assert r["skipped"] == ["temporal", "laplacian"]
+    assert "laplacian_ms" not in r and "temporal_snapback_ms" not in r
+    assert set(r["peak_rss_by_step_mb"]).isdisjoint({"temporal", "laplacian"})
+    assert r["lasso_ms"] > 0 and r["floor_t32_ms"] > 0 and r["peak_rss_mb"] > 0
+    table = [line.split() for line in cli._table([r]).splitlines()]
+    assert ["laplacian_ms", "-"] in table and ["temporal_method", "-"] in table
+
+
+def test_peaks_measure_each_step_on_its_own():
+    import numpy as np
+
+    from crowdcage_app.bench.memory import Peaks, rss_mb
+
+    memory = Peaks()
+    before = rss_mb()
+    with memory.step("big"):
+        block = np.ones(2**24)               # 128 MiB, touched
+        del block
+    with memory.step("small"):
+        np.ones(1024).sum()
+    assert memory.steps["big"] >= before + 120
+    assert memory.overall >= memory.steps["big"]
+    if memory.exact:                         # the peak was set back before "small"
+        assert memory.steps["small"] < memory.steps["big"] - 100
 
 
 def test_plain_text_prints_a_table_and_target_lines(capsys, monkeypatch):

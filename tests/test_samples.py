@@ -206,7 +206,8 @@ def test_hopping_is_dense_with_many_bumps_and_no_overlaps():
 
 
 # -- Table 2 --------------------------------------------------------------------------
-@pytest.mark.parametrize("row", TABLE2)
+# Row f (23 M points) is built by the benchmark only: unit tests keep small scenes.
+@pytest.mark.parametrize("row", [row for row in TABLE2 if row != "f"])
 def test_table2_rows_have_the_exact_sizes(row):
     scene = built(f"table2_{row}")
     spec = TABLE2[row]
@@ -230,8 +231,8 @@ def test_table2_rows_are_deterministic(row):
 
 
 def test_table2_refuses_an_unknown_row():
-    with pytest.raises(ValueError, match="not 'f'"):
-        samples.table2("f")
+    with pytest.raises(ValueError, match="not 'g'"):
+        samples.table2("g")
 
 
 # -- zara -----------------------------------------------------------------------------

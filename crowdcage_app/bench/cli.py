@@ -1,12 +1,14 @@
 """``crowdcage-bench``: timings on scenes of the paper's Table 2 sizes.
 
-    crowdcage-bench [--json] [--rows a,b,c,d,e] [--repeat N] [--gui]
+    crowdcage-bench [--json] [--rows a,b,c,d,e,f] [--repeat N] [--gui]
 
 Each row's scene is built by :func:`crowdcage_app.bench.rows.bench_scene` (Table 2's
 sizes, with interactions); every figure is the median over ``--repeat`` runs in this
 one process (:mod:`crowdcage_app.bench.rows` says what each one measures), so
 compare ratios within a run, not absolute times across machines.  Rows a-d by
-default; e (2,306,000 points) only when asked for, it needs a few GB and minutes.
+default; e (2,306,000 points) and f (23,060,000) only when asked for: e needs a few
+GB and minutes, f about 15 GB and a few minutes (without its temporal figures and the
+Laplacian baseline, :data:`~crowdcage_app.bench.rows.SKIPPED`).
 
 After the table, one line per performance target (DESIGN.md, issue 4): met or
 missed, with the ratio of the figure to its limit.  ``--json`` prints one JSON
@@ -44,6 +46,9 @@ DEFAULT_REPEAT = 20
 #: Most runs of the collision figure (at r = 0.5 each takes tens of seconds: the
 #: walkers plan their pace and lanes; at 0.3 about a second).
 COLLISION_REPEAT = 3
+#: Row (f), issue 16: the peak memory of editing it (MiB) and the lasso of everyone (ms).
+PEAK_LIMIT_MB = 12 * 1024.0
+LASSO_LIMIT_MS = 10_000.0
 PROG = "crowdcage-bench"
 
 
@@ -61,8 +66,12 @@ def targets(results: Sequence[dict]) -> list[dict]:
     Row (d): ``frame_ms <= 2 floor_ms + 1``, ``laplacian_ms >= 50 frame_ms``,
     ``snapback_ms <= 10 frame_ms`` and ``temporal_snapback_ms < 1``; row (e):
     ``frame_ms <= 33`` and a save with its cage at most 1.5 times the save of the same
-    scene without it (``save_cage_ratio``, the two saved in alternation).  Rows a-c have none (on them a frame is well under a
-    millisecond, and the snapback costs what it costs for their cage size).
+    scene without it (``save_cage_ratio``, the two saved in alternation); row (f),
+    issue 16: ``frame_ms <= 2 floor_t32_ms + 1`` (its bare float32 floor),
+    ``peak_rss_mb`` at most :data:`PEAK_LIMIT_MB` (12 GiB) and the lasso of everyone
+    (``lasso_ms``) at most :data:`LASSO_LIMIT_MS`.  Rows a-c have none (on them a frame
+    is well under a millisecond, and the snapback costs what it costs for their cage
+    size).
 
     Returns
     -------
@@ -85,6 +94,11 @@ def targets(results: Sequence[dict]) -> list[dict]:
 
     for r in results:
         frame = r["frame_ms"]
+        if r["row"] == "f":
+            check(r, "frame_ms <= 2 * floor_t32_ms + 1", frame, 2 * r["floor_t32_ms"] + 1)
+            check(r, f"peak_rss_mb <= {PEAK_LIMIT_MB:.0f} (12 GiB)", r["peak_rss_mb"],
+                  PEAK_LIMIT_MB)
+            check(r, f"lasso_ms <= {LASSO_LIMIT_MS:.0f}", r["lasso_ms"], LASSO_LIMIT_MS)
         if r["row"] == "e":
             check(r, "frame_ms <= 33", frame, 33.0)
             if "save_cage_ratio" in r:
@@ -99,10 +113,11 @@ def targets(results: Sequence[dict]) -> list[dict]:
 
 
 #: Columns of the plain-text table (the JSON has every figure).
-COLUMNS = ("characters", "points", "cage_vertices", "setup_ms", "solve_ms", "update_ms",
-           "frame_ms", "floor_ms", "floor_t_ms", "floor_t32_ms", "snapback_ms",
+COLUMNS = ("characters", "points", "cage_vertices", "lasso_ms", "begin_ms", "solve_ms",
+           "update_ms", "frame_ms", "floor_ms", "floor_t_ms", "floor_t32_ms", "snapback_ms",
            "temporal_snapback_ms", "temporal_qp_ms", "laplacian_ms", "laplacian_prefactored_ms",
-           "save_ms", "load_ms")
+           "save_ms", "load_ms", "peak_rss_mb", "lasso_peak_rss_mb", "drag_peak_rss_mb",
+           "bench_peak_rss_mb")
 
 
 def _table(results: Sequence[dict]) -> str:
@@ -111,13 +126,13 @@ def _table(results: Sequence[dict]) -> str:
     for key in COLUMNS:
         cells = []
         for r in results:
-            v = r.get(key)
+            v = r.get(key, "-")        # "-": not measured on this row (rows.SKIPPED)
             cells.append(f"{v:>10.2f}" if isinstance(v, float) else f"{v!s:>10}")
         lines.append(f"{key:<{width}} " + " ".join(cells))
     lines.append(f"{'snapback_method':<{width}} "
                  + " ".join(f"{r['snapback_method']:>10}" for r in results))
     lines.append(f"{'temporal_method':<{width}} "
-                 + " ".join(f"{r['temporal_snapback_method']:>10}" for r in results))
+                 + " ".join(f"{r.get('temporal_snapback_method', '-'):>10}" for r in results))
     return "\n".join(lines)
 
 
@@ -190,8 +205,8 @@ def run_session(rows: Sequence[str], gestures: int, as_json: bool) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _Parser(prog=PROG, description=__doc__.split("\n\n")[0])
     parser.add_argument("--rows", default=None,
-                        help="comma-separated Table 2 rows out of a,b,c,d,e (default a,b,c,d; "
-                             "with --gui, d); 'none' for the collision figure alone")
+                        help="comma-separated Table 2 rows out of a,b,c,d,e,f (default "
+                             "a,b,c,d; with --gui, d); 'none' for the collision figure alone")
     parser.add_argument("--repeat", type=int, default=None,
                         help=f"runs per figure, the median is reported (default {DEFAULT_REPEAT}; "
                              f"with --gui the GUI benchmark's own default)")
@@ -275,7 +290,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for t in checks:
         print(_target_line(t))
     if not checks:
-        print("targets: none for these rows (they are on rows d and e)")
+        print("targets: none for these rows (they are on rows d, e and f)")
     return 0
 
 

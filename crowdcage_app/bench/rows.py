@@ -9,6 +9,9 @@ of the block's length, the ones at its rear are pinned, so the edges next to the
 dragged end stretch far beyond the ratio 2 and snapback has real work.  Figures, in
 milliseconds, each the median over ``repeat`` runs in this process:
 
+``lasso_ms``
+    The lasso of everyone (``EditSession.lasso`` around the whole block, once): the
+    selection, the cage's outline and mesh, its mean value coordinates and padding.
 ``solve_ms``
     One drag frame of warm-started ARAP iterations (``SpatialGesture.solve`` with
     ``bounded=False``, the paper's drag), for ``repeat`` mouse moves along the last
@@ -52,7 +55,8 @@ milliseconds, each the median over ``repeat`` runs in this process:
 ``floor_t_ms``, ``floor_t32_ms``
     The floor with the matrix stored transposed, ``(2, m) @ (m, points)``, in float64
     and in float32 (the layout ``update_ms`` streams): the memory bandwidth bound of a
-    full update in either precision.
+    full update in either precision.  One matrix at a time, after the scene is dropped
+    (at row f each float64 one is 7 GiB).
 ``save_ms``, ``load_ms``, ``file_mb``
     The scene file (without cages) written and read, and its size.
 ``save_cage_ms``, ``load_cage_ms``, ``file_cage_mb``
@@ -68,10 +72,23 @@ milliseconds, each the median over ``repeat`` runs in this process:
     moment (the disk's flush, the freeing of the replaced file, the first touch of
     page-cache memory), so a ratio of the two compared two moments as much as two files.
 
+``peak_rss_mb``
+    The process's peak resident memory (MiB) while the row is edited: the scene built,
+    the lasso of everyone, and the drag (``begin_drag``, the frames, the updates, the
+    snapbacks, the release and the editor's frames); ``build_peak_rss_mb``,
+    ``lasso_peak_rss_mb`` and ``drag_peak_rss_mb`` are the three steps' own peaks
+    (:mod:`crowdcage_app.bench.memory` sets the peak back before each, so an earlier,
+    larger row does not count).  ``start_rss_mb`` is what the process held when the row
+    began; ``bench_peak_rss_mb`` the peak over the whole row, the benchmark's own work
+    too (the scene copies of the temporal and Laplacian figures, the file round trips,
+    the floors' matrices, the Laplacian's factors), and ``peak_rss_by_step_mb`` the
+    peak of each step.
+
 Frames and updates are timed in one loop, one of each per round, so that they see
-the same (shared, noisy) machine; the floors in a loop of their own after them.
-``setup_ms`` (the cage build with its MVC) and ``begin_ms`` (the gesture set-up) are
-measured once and are not targets.
+the same (shared, noisy) machine; the floors in a loop of their own later.
+``lasso_ms`` and ``begin_ms`` (the gesture set-up) are measured once.  The rows of
+:data:`SKIPPED` leave out the figures it names (row f: the temporal ones and the
+Laplacian baseline); the result's ``skipped`` lists them.
 
 The scene is :func:`crowdcage_app.scene.samples.table2` plus interactions, since the
 paper's scenes had them: every other pair of side-by-side neighbours in every other
@@ -99,9 +116,18 @@ from ..scene.samples import TABLE2, table2
 from ..solve.laplacian import LaplacianEditor
 from ..solve.snapback import edge_ratios, polygon_edges
 from ..threads import all_blas_threads
+from .memory import Peaks
 
 #: Most runs of the Laplacian baseline per row (each takes up to seconds).
 LAPLACIAN_REPEAT = 5
+#: Figures a row leaves out (``"temporal"``, ``"laplacian"``).  Row f (issue 16, 23 M
+#: points) has neither: the Laplacian baseline is at row e already the slowest figure
+#: (16-18 s a run) and f has ten times its 4.6 M unknowns; the temporal cage over the
+#: middle half of every track peaks at 3.5 GB in its set-up at row e, twice the
+#: spatial drag (some 35 GB at f), and its lasso alone takes about 2 minutes at f.
+SKIPPED: dict[str, tuple[str, ...]] = {"f": ("temporal", "laplacian")}
+#: The steps of ``peak_rss_mb``: what editing the row holds, not the benchmark's own work.
+EDIT_STEPS = ("build", "lasso", "drag")
 #: The drag: the front vertices move forward by this fraction of the block's length.
 STRETCH = 0.6
 #: Drag frames before the measured ones (the editor's solver warms up on them).
@@ -186,75 +212,95 @@ def _files(scene: Scene, row: str, repeat: int) -> dict:
     return out
 
 
-def _cage_files(scene: Scene, row: str, repeat: int) -> dict:
+def _cage_saves(scene: Scene, row: str, repeat: int, folder: Path) -> dict:
     """``save_cage_ms`` and ``save_bare_ms`` timed in one loop, one save of each per
     round, so that both see the same machine (the order alternates: neither always
-    follows the other's write); ``save_cage_ratio``; ``load_cage_ms`` (at most
-    :data:`FILE_REPEAT` runs, each computes the coordinates) and ``file_cage_mb``."""
+    follows the other's write); ``save_cage_ratio`` and ``file_cage_mb``.  The file with
+    the cage stays in ``folder`` for :func:`_cage_loads`."""
     bare = dataclasses.replace(scene, cages=[])
-    with tempfile.TemporaryDirectory() as folder:
-        caged_path = Path(folder) / f"table2_{row}_cage.crowd"
-        bare_path = Path(folder) / f"table2_{row}.crowd"
-        times: dict[str, list[float]] = {"cage": [], "bare": []}
-        for k in range(repeat):
-            pair = [("cage", scene, caged_path), ("bare", bare, bare_path)]
-            for name, saved, path in (pair if k % 2 == 0 else pair[::-1]):
-                start = time.perf_counter()
-                save_scene(saved, path)
-                times[name].append((time.perf_counter() - start) * 1e3)
-        cage_ms, bare_ms = (statistics.median(times[name]) for name in ("cage", "bare"))
-        out = {"save_cage_ms": cage_ms, "save_bare_ms": bare_ms,
-               "save_cage_ratio": cage_ms / bare_ms,
-               "load_cage_ms": median_ms(lambda: load_scene(caged_path),
-                                         min(repeat, FILE_REPEAT)),
-               "file_cage_mb": caged_path.stat().st_size / 1e6}
+    caged_path, bare_path = _cage_file(folder, row), folder / f"table2_{row}.crowd"
+    times: dict[str, list[float]] = {"cage": [], "bare": []}
+    for k in range(repeat):
+        pair = [("cage", scene, caged_path), ("bare", bare, bare_path)]
+        for name, saved, path in (pair if k % 2 == 0 else pair[::-1]):
+            start = time.perf_counter()
+            save_scene(saved, path)
+            times[name].append((time.perf_counter() - start) * 1e3)
+    cage_ms, bare_ms = (statistics.median(times[name]) for name in ("cage", "bare"))
+    return {"save_cage_ms": cage_ms, "save_bare_ms": bare_ms,
+            "save_cage_ratio": cage_ms / bare_ms,
+            "file_cage_mb": caged_path.stat().st_size / 1e6}
+
+
+def _cage_loads(row: str, repeat: int, folder: Path) -> dict:
+    """``load_cage_ms``: at most :data:`FILE_REPEAT` loads of the file with the cage (each
+    computes the coordinates), made once the scene it was saved from is gone (at row f
+    the two would hold 2 x 7 GiB of coordinates)."""
+    return {"load_cage_ms": median_ms(lambda: load_scene(_cage_file(folder, row)),
+                                      min(repeat, FILE_REPEAT))}
+
+
+def _cage_file(folder: Path, row: str) -> Path:
+    return folder / f"table2_{row}_cage.crowd"
+
+
+def _floors(k: int, m: int, repeat: int) -> dict:
+    """``floor_ms``, ``floor_t_ms`` and ``floor_t32_ms``: bare products of random
+    matrices the size of a gesture's ``(k, m)`` rows, with BLAS on every core.
+
+    ``floor``: row-major float64 ``(k, m) @ (m, 2)``; ``floor_t``, ``floor_t32``:
+    transposed ``(2, m) @ (m, k)`` in float64 and float32.  One matrix at a time, made
+    in its own type and layout (at row f the float64 ones are 7 GiB each).
+    """
+    rng = np.random.default_rng(0)
+    v = rng.random((m, 2))
+    cases = (("floor", lambda: rng.random((k, m)), v),
+             ("floor_t", lambda: rng.random((m, k)), np.ascontiguousarray(v.T)),
+             ("floor_t32", lambda: rng.random((m, k), dtype=np.float32),
+              np.ascontiguousarray(v.T, dtype=np.float32)))
+    out = {}
+    # After a multi-threaded product OpenBLAS's threads spin for a while, taking the
+    # core the update's second thread needs (update 45 against 30 ms at row e when
+    # the floors ran in the same rounds as the frames): the floors are timed apart.
+    with all_blas_threads():
+        for name, make, vector in cases:
+            w = make()
+            left, right = (w, vector) if name == "floor" else (vector, w)
+            out[f"{name}_ms"] = median_ms(lambda: left @ right, repeat)
+            del w, left, right
     return out
 
 
-class _Floors:
-    """Bare products of a random matrix the size of a gesture's ``(k, m)`` rows.
-
-    ``floor``: row-major float64 ``(k, m) @ (m, 2)``; ``floor_t``, ``floor_t32``:
-    transposed ``(2, m) @ (m, k)`` in float64 and float32.
-    """
-
-    def __init__(self, k: int, m: int) -> None:
-        rng = np.random.default_rng(0)
-        self._w = rng.random((k, m))
-        self._w_t = np.ascontiguousarray(self._w.T)
-        self._w_t32 = self._w_t.astype(np.float32)
-        self._v = rng.random((m, 2))
-        self._v_t = np.ascontiguousarray(self._v.T)
-        self._v_t32 = self._v_t.astype(np.float32)
-
-    def floor(self) -> np.ndarray:
-        return self._w @ self._v
-
-    def floor_t(self) -> np.ndarray:
-        return self._v_t @ self._w_t
-
-    def floor_t32(self) -> np.ndarray:
-        return self._v_t32 @ self._w_t32
-
-
-def _spatial(scene: Scene, m: int, repeat: int) -> tuple[dict, list, list, np.ndarray]:
-    """Cage, drag frames, update products, floors and snapback; also the drag used.
+def _spatial(scene: Scene, m: int, repeat: int, memory: Peaks
+             ) -> tuple[dict, list, list, np.ndarray]:
+    """Lasso, drag frames, update products and snapback; also the drag used.
 
     The frames and the update products are measured in one loop, one of each per
-    round, so that both see the same machine; the floors (BLAS on every core) after.
+    round, so that both see the same machine.  ``memory`` gets the peaks of the
+    ``lasso`` and of the ``drag`` (from ``begin_drag`` to the editor's frames).
     """
     session = EditSession(scene)
-    setup_ms, cage_id = _once_ms(lambda: session.lasso(_box(scene), max_vertices=m))
+    with memory.step("lasso"):
+        lasso_ms, cage_id = _once_ms(lambda: session.lasso(_box(scene), max_vertices=m))
     cage = session.cage(cage_id)
     boundary = cage.boundary.copy()
     handles, pins = stretch_handles(scene, boundary)
+    with memory.step("drag"):
+        out = _drag(session, cage_id, handles, pins, boundary, repeat)
+    out["lasso_ms"] = lasso_ms
+    return out, handles, pins, boundary
+
+
+def _drag(session: EditSession, cage_id: str, handles: list, pins: list,
+          boundary: np.ndarray, repeat: int) -> dict:
+    """The figures of :func:`_spatial` after the lasso."""
+    m = len(boundary)
     begin_ms, gesture = _once_ms(lambda: session.begin_drag(cage_id, handles, pins))
-    floors = _Floors(*gesture.enclosed.shape)
     start = gesture.dragged_start
     goal = np.array([h["to"] for h in handles])
     for k in range(1, WARMUP_FRAMES + 1):   # the first half of the drag
         gesture.solve(start + (goal - start) * (0.5 * k / WARMUP_FRAMES), bounded=False)
-    names = ("solve", "frame", "update", "floor", "floor_t", "floor_t32")
+    names = ("solve", "frame", "update")
     times: dict[str, list[float]] = {name: [] for name in names}
     for k in range(1, repeat + 1):          # mouse moves along the second half
         targets = start + (goal - start) * (0.5 + 0.5 * k / repeat)
@@ -268,18 +314,7 @@ def _spatial(scene: Scene, m: int, repeat: int) -> tuple[dict, list, list, np.nd
         t0 = time.perf_counter()
         gesture.values(solved)
         times["update"].append((time.perf_counter() - t0) * 1e3)
-    # After a multi-threaded product OpenBLAS's threads spin for a while, taking the
-    # core the update's second thread needs (update 45 against 30 ms at row e when
-    # the floors ran in the same rounds): the floors get a loop of their own.
-    with all_blas_threads():
-        for _ in range(repeat):
-            for name, fn in (("floor", floors.floor), ("floor_t", floors.floor_t),
-                             ("floor_t32", floors.floor_t32)):
-                t0 = time.perf_counter()
-                fn()
-                times[name].append((time.perf_counter() - t0) * 1e3)
     dragged = gesture.solution.copy()
-    del floors
     ratios = edge_ratios(dragged, boundary, polygon_edges(m))
     tau = session.params.edge_ratio
 
@@ -298,14 +333,14 @@ def _spatial(scene: Scene, m: int, repeat: int) -> tuple[dict, list, list, np.nd
         t0 = time.perf_counter()
         gesture.solve(start + (goal - start) * (0.5 + 0.5 * k / repeat))
         bounded.append((time.perf_counter() - t0) * 1e3)
-    out = {"setup_ms": setup_ms, "begin_ms": begin_ms,
+    out = {"begin_ms": begin_ms, "enclosed_points": gesture.enclosed.shape[0],
            "bounded_solve_ms": statistics.median(bounded), "undo_mb_per_drag": undo_mb}
     out.update({f"{name}_ms": statistics.median(values) for name, values in times.items()})
     out.update({"snapback_ms": snapback_ms,
                 "release_ms": release_ms, "snapback_method": result.method,
                 "dragged_edge_ratio_max": float(ratios.max()),
                 "snapped_edge_ratio_range": [result.ratio_min, result.ratio_max]})
-    return out, handles, pins, boundary
+    return out
 
 
 def _temporal(scene: Scene, m: int, repeat: int) -> dict:
@@ -375,6 +410,11 @@ def _laplacian(scene: Scene, handles: list, pins: list, boundary: np.ndarray,
 def bench_row(row: str, repeat: int) -> dict:
     """Every figure of row ``row`` (module docstring), medians over ``repeat`` runs.
 
+    The order: the scene, its files, the temporal cage (on a copy), the lasso and the
+    drag, the saves of the dragged scene; then, with that scene dropped, the loads of
+    its file, the floors and the Laplacian baseline (on the scene built again).  The
+    temporal figures and the Laplacian are left out on the rows :data:`SKIPPED` says.
+
     Raises
     ------
     ValueError
@@ -385,20 +425,40 @@ def bench_row(row: str, repeat: int) -> dict:
         raise ValueError(f"Table 2 has rows {', '.join(TABLE2)}, not {row!r}")
     if repeat < 1:
         raise ValueError(f"repeat must be >= 1, got {repeat}")
-    build_ms, scene = _once_ms(lambda: bench_scene(row))
+    gc.collect()
+    memory = Peaks()
+    with memory.step("build"):
+        build_ms, scene = _once_ms(lambda: bench_scene(row))
     m = TABLE2[row]["cage_vertices"]
     result = {"row": row, "characters": scene.n_characters, "points": scene.n_points,
               "cage_vertices": m, "interactions": len(scene.spatial), "repeat": repeat,
-              "build_ms": build_ms}
-    result.update(_files(scene, row, repeat))
+              "build_ms": build_ms, "skipped": list(SKIPPED.get(row, ()))}
+    with memory.step("files"):
+        result.update(_files(scene, row, repeat))
     gc.collect()
-    result.update(_temporal(scene.copy(), m, repeat))
-    gc.collect()
-    rest = scene.copy()
-    spatial, handles, pins, boundary = _spatial(scene, m, repeat)
+    if "temporal" not in result["skipped"]:
+        with memory.step("temporal"):
+            result.update(_temporal(scene.copy(), m, repeat))
+        gc.collect()
+    spatial, handles, pins, boundary = _spatial(scene, m, repeat, memory)
     result.update(spatial)
-    result.update(_cage_files(scene, row, repeat))   # the dragged cage
-    del scene
     gc.collect()
-    result.update(_laplacian(rest, handles, pins, boundary, repeat))
+    with tempfile.TemporaryDirectory() as folder:
+        with memory.step("cage_saves"):
+            result.update(_cage_saves(scene, row, repeat, Path(folder)))  # the dragged cage
+        del scene
+        gc.collect()
+        with memory.step("cage_loads"):
+            result.update(_cage_loads(row, repeat, Path(folder)))
+    gc.collect()
+    with memory.step("floors"):
+        result.update(_floors(result["enclosed_points"], m, repeat))
+    if "laplacian" not in result["skipped"]:
+        with memory.step("laplacian"):
+            result.update(_laplacian(bench_scene(row), handles, pins, boundary, repeat))
+    steps = memory.steps
+    result.update({"peak_rss_mb": max(steps[name] for name in EDIT_STEPS),
+                   **{f"{name}_peak_rss_mb": steps[name] for name in EDIT_STEPS},
+                   "start_rss_mb": memory.start_mb, "bench_peak_rss_mb": memory.overall,
+                   "peak_rss_by_step_mb": dict(steps), "peak_rss_exact": memory.exact})
     return result

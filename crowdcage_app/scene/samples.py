@@ -11,8 +11,9 @@ Generators (pure functions, seeded, bit-identical from one call to the next):
 - :func:`hopping` -- "chicken hopping": 74 players, two teams dashing from two corners
   of a 12 m arena, then hopping about and bumping; every bump is a spatial (eq. 1) and
   a temporal (eq. 2) interaction.
-- :func:`table2` -- the scene sizes of the paper's Table 2 (rows a-d, and e = 10 x d),
-  built on the fly by the benchmark; :data:`TABLE2` has the counts and cage sizes.
+- :func:`table2` -- the scene sizes of the paper's Table 2 (rows a-d, e = 10 x d and
+  f = 10 x e), built on the fly by the benchmark; :data:`TABLE2` has the counts and
+  cage sizes.
 - :func:`zara` -- UCY "Crowds by Example" zara01 with its groups, through the importer.
 - ``town`` -- the paper's "Small Town": about 1,000 characters from the files above in a
   town of eight buildings by the edit script ``resources/town.json``
@@ -74,6 +75,7 @@ TABLE2: dict[str, dict[str, int]] = {
     "c": {"characters": 398, "points": 71_640, "cage_vertices": 30},
     "d": {"characters": 600, "points": 230_600, "cage_vertices": 40},
     "e": {"characters": 6_000, "points": 2_306_000, "cage_vertices": 40},
+    "f": {"characters": 60_000, "points": 23_060_000, "cage_vertices": 40},
 }
 
 #: The sample files ``main`` writes, in order.
@@ -464,7 +466,8 @@ def _bumps(points: np.ndarray, offsets: np.ndarray, n_frames: int, contact: floa
 def table2(row: str, seed: int = 0) -> Scene:
     """A walking block with the exact size of a row of the paper's Table 2.
 
-    Rows ``"a"``-``"d"`` are the paper's; ``"e"`` is ten times ``"d"``.  Characters walk
+    Rows ``"a"``-``"d"`` are the paper's; ``"e"`` is ten times ``"d"`` and ``"f"`` ten
+    times ``"e"`` (23,060,000 points: several GB, for the benchmark).  Characters walk
     as in :func:`march` (the block is about four times as deep as it is wide); points
     per character differ by at most one so that the total is exact.
 
