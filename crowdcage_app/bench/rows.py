@@ -266,7 +266,7 @@ def _floors(k: int, m: int, repeat: int) -> dict:
         for name, make, vector in cases:
             w = make()
             left, right = (w, vector) if name == "floor" else (vector, w)
-            out[f"{name}_ms"] = median_ms(lambda: left @ right, repeat)
+            out[f"{name}_ms"] = median_ms(lambda a=left, b=right: a @ b, repeat)
             del w, left, right
     return out
 
