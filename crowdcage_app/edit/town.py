@@ -27,7 +27,8 @@ from ..scene.samples import ZARA_CREDIT
 from ..scene.validate import validate
 from .registry import operations
 from .script import ScriptError, load_script, run_script
-from .session import EditParams, EditSession
+from .params import EditParams
+from .session import EditSession
 
 #: The script, relative to the working folder (the repository root), as the other
 #: defaults of ``python -m crowdcage_app.scene.samples`` are.

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from PySide6 import QtCore, QtWidgets
 
-from ..edit.session import EditParams
+from ..edit.params import EditParams
 
 HISTORY_STEPS, HISTORY_MB = "Undo steps", "Undo memory (MB)"
 # (label, getter, setter, minimum, maximum, step, decimals, tooltip); decimals 0 = int.
