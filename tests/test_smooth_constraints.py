@@ -70,3 +70,33 @@ def test_bad_shapes_are_refused():
         SmoothConstraints(np.zeros((4, 3)), np.zeros(3), np.zeros(3))
     with pytest.raises(ValueError, match="block"):
         SmoothConstraints(np.zeros((4, 3)), np.zeros(4), np.zeros(3), block=1)
+
+
+def test_uncertain_blocks_lowest_first_and_evaluated_in_any_order():
+    rng = np.random.default_rng(2)
+    rows, consts = smooth_rows(rng, 1024, 8, 7, 1e-3)
+    checks = SmoothConstraints(rows, consts, np.zeros(8))
+    x = 3.0 * rng.standard_normal(8)
+    bounds = checks.bounds(x)
+    order = checks.uncertain(bounds, first=5)
+    assert len(order) > 5
+    np.testing.assert_array_equal(np.sort(order), np.flatnonzero(bounds < 0))
+    lowest, rest = bounds[order[:5]], bounds[order[5:]]
+    assert (np.diff(lowest) >= 0).all() and lowest.max() <= rest.min()
+    index, values = checks.evaluate(x, order)
+    np.testing.assert_array_equal(index // 16, np.repeat(order, 16))
+    np.testing.assert_allclose(values, rows[index] @ x + consts[index], atol=1e-9)
+
+
+def test_likely_lowest_points_into_each_block_near_its_least_value():
+    rng = np.random.default_rng(3)
+    rows, consts = smooth_rows(rng, 1600, 12, 10, 0.0)
+    checks = SmoothConstraints(rows, consts, np.zeros(12))
+    x = rng.standard_normal(12)
+    blocks = np.arange(checks.n_blocks)[::-1]
+    index = checks.likely_lowest(x, blocks)
+    np.testing.assert_array_equal(index // 16, blocks)
+    every = (rows @ x + consts).reshape(-1, 16)
+    # Smooth rows: the parabola's pick is the block's least value, or within rounding.
+    picked = every.reshape(-1)[index]
+    np.testing.assert_allclose(picked, every.min(axis=1)[blocks], atol=1e-3)

@@ -204,6 +204,27 @@ def test_snapback_restores_range_and_monotonic_time(delta):
     assert result.rate_min >= 0.1 * (1 - 1e-6)
 
 
+def optimum(polygon, F, f0, weights, track, targets) -> float:
+    """Eq. (11)'s least energy with every pair, by cvxpy: the reference."""
+    n = len(polygon)
+    x = cp.Variable(n)
+    rows, consts = time_rows(track.mu, track.gamma, track.t)
+    p, q = track.pairs[:, 0], track.pairs[:, 1]
+    d = np.roll(np.eye(n), 1, axis=1) - np.eye(n)
+    h = d @ polygon[:, 0]
+    # Signed ratio bounds; intervals under 1% of the time extent bounded absolutely.
+    short = 0.01 * np.ptp(polygon[:, 0])
+    lo = np.where(np.abs(h) >= short, np.minimum(0.3 * h, 3 * h), -3 * short)
+    hi = np.where(np.abs(h) >= short, np.maximum(0.3 * h, 3 * h), 3 * short)
+    objective = (cp.sum_squares(d @ x - h)
+                 + cp.sum_squares(cp.multiply(weights, F @ x + f0 - targets)))
+    reference = cp.Problem(cp.Minimize(objective), [
+        d @ x >= lo, d @ x <= hi,
+        (rows[q] - rows[p]) @ x + consts[q] - consts[p] >= 0.1 * (track.t[q] - track.t[p])])
+    reference.solve(solver="CLARABEL")
+    return reference.value
+
+
 def test_snapback_is_the_optimum_of_the_full_qp():
     # Cutting planes and pull-back give the optimum of eq. (11) with every pair
     # (measured over 120 drags: relative gap median 1.5e-9, max 3e-5).
@@ -216,23 +237,8 @@ def test_snapback_is_the_optimum_of_the_full_qp():
         u_hat, result = problem.snapback(targets)
         assert result.method == "qp"
         weights = np.array([10.0, 100.0])   # the active handle's weight reduced to 10
-        x = cp.Variable(n)
-        rows, consts = time_rows(track.mu, track.gamma, track.t)
-        p, q = track.pairs[:, 0], track.pairs[:, 1]
-        d = np.roll(np.eye(n), 1, axis=1) - np.eye(n)
-        h = d @ polygon[:, 0]
-        # Signed ratio bounds; intervals under 1% of the time extent bounded absolutely.
-        short = 0.01 * np.ptp(polygon[:, 0])
-        lo = np.where(np.abs(h) >= short, np.minimum(0.3 * h, 3 * h), -3 * short)
-        hi = np.where(np.abs(h) >= short, np.maximum(0.3 * h, 3 * h), 3 * short)
-        objective = (cp.sum_squares(d @ x - h)
-                     + cp.sum_squares(cp.multiply(weights, F @ x + f0 - targets)))
-        reference = cp.Problem(cp.Minimize(objective), [
-            d @ x >= lo, d @ x <= hi,
-            (rows[q] - rows[p]) @ x + consts[q] - consts[p] >= 0.1 * (track.t[q] - track.t[p])])
-        reference.solve(solver="CLARABEL")
-        ours = energy(polygon, F, f0, weights, u_hat, targets)
-        assert ours == pytest.approx(reference.value, rel=1e-4)
+        best = optimum(polygon, F, f0, weights, track, targets)
+        assert energy(polygon, F, f0, weights, u_hat, targets) == pytest.approx(best, rel=1e-4)
         assert result.monotone_rows < len(track.pairs)   # only some pairs were needed
 
 
@@ -274,13 +280,58 @@ def test_warm_snapbacks_reuse_the_solver():
 
 
 def test_clarabel_finishes_what_osqp_cannot():
+    # New rows go to Clarabel; a later call on the same rows to OSQP, warm-started from
+    # Clarabel's answer, and back to Clarabel when OSQP stops short (here: at once).
     _, offsets, times, polygon, track = setup(11)
     n = len(polygon)
     problem = TemporalProblem(polygon, *vertex_rows([0, n // 2], n), track=track, active=0,
                               max_iter=1)
-    u_hat, result = problem.snapback([polygon[0, 0] - 3.0, polygon[n // 2, 0]])
-    assert result.fallbacks == result.rounds >= 1
+    _, result = problem.snapback([polygon[0, 0] - 3.0, polygon[n // 2, 0]])
+    assert result.rebuilt and result.fallbacks == 0 and result.rounds >= 1
+    u_hat, result = problem.snapback([polygon[0, 0] - 3.3, polygon[n // 2, 0]])
+    assert not result.rebuilt and result.fallbacks == result.rounds == 1
     check_snapped(problem, offsets, times, track, u_hat)
+
+
+def test_a_cold_snapback_lands_where_a_warm_one_does():
+    # The first call builds its rows from nothing, round by round; a warm call starts
+    # from all of them; a problem that met other drags first starts from other rows.
+    # All are the same optimum (pull-backs aside), and every pair holds.
+    _, offsets, times, polygon, track = setup(7, n=24)
+    n = len(polygon)
+    rows = vertex_rows([0, n // 2], n)
+    targets = np.array([polygon[0, 0] + 6.0, polygon[n // 2, 0]])
+    cold_problem = TemporalProblem(polygon, *rows, track=track, active=0)
+    cold, cold_result = cold_problem.snapback(targets)
+    warm, warm_result = cold_problem.snapback(targets)
+    seasoned = TemporalProblem(polygon, *rows, track=track, active=0)
+    for delta in (-4.0, 2.0, 9.0):
+        seasoned.snapback(np.array([polygon[0, 0] + delta, polygon[n // 2, 0]]))
+    other, _ = seasoned.snapback(targets)
+    assert cold_result.method == "qp" and cold_result.rounds > warm_result.rounds == 1
+    weights = np.array([10.0, 100.0])
+    best = energy(polygon, *rows, weights, cold, targets)
+    for u_hat in (cold, warm, other):
+        check_snapped(cold_problem, offsets, times, track, u_hat)
+        assert energy(polygon, *rows, weights, u_hat, targets) == pytest.approx(best, rel=1e-4)
+
+
+def test_candidates_from_a_few_blocks_never_end_the_rounds_early(monkeypatch):
+    # A round first looks among the blocks of lowest bound; with one block only, most
+    # rounds add from a partial look, and only a complete check may end them.
+    monkeypatch.setattr(temporal, "FIRST_BLOCKS", 1)
+    for seed, delta in ((8, 9.0), (13, -40.0)):
+        _, offsets, times, polygon, track = setup(seed, n=24)
+        n = len(polygon)
+        F, f0 = vertex_rows([0, n // 2], n)
+        problem = TemporalProblem(polygon, F, f0, track=track, active=0)
+        targets = np.array([polygon[0, 0] + delta, polygon[n // 2, 0]])
+        u_hat, result = problem.snapback(targets)
+        assert result.method == "qp" and result.rounds > 1
+        check_snapped(problem, offsets, times, track, u_hat)
+        weights = np.array([10.0, 100.0])
+        assert energy(polygon, F, f0, weights, u_hat, targets) == pytest.approx(
+            optimum(polygon, F, f0, weights, track, targets), rel=1e-4)
 
 
 def test_solver_failure_raises_snapback_error(monkeypatch):

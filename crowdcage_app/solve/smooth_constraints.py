@@ -7,20 +7,24 @@ cage encloses: ``10^5`` constraints ``s_k(x) = rows_k @ x + consts_k >= 0`` over
 one track have nearly equal rows, so split them into blocks of ``b`` consecutive
 constraints and write, with ``d = x - origin`` and ``d' = d - mean(d)``,
 
-    s_k(x) = s_k(origin) + g_k mean(d) + (a_B + tau_k b_B + e_k) @ d'
+    s_k(x) = s_k(origin) + g_k mean(d) + (a_B + tau_k b_B + tau_k^2 c_B + e_k) @ d'
 
-where ``g_k`` is the row's sum, ``a_B + tau_k b_B`` the least-squares line through
-the block's centred rows over their positions ``tau_k`` in the block (centred: the
-rows drift smoothly along a track) and ``e_k`` what is left (``|e_k @ d'| <= |e_k|
-|d'|``).  Centring matters: a temporal
-drag shifts every vertex by a similar amount, ``mean(d)`` is large and ``g_k`` (the
-change of the padding weight between two frames) is zero inside the cage.  A block's
-lower bound costs one ``(2 blocks, n)`` product for all blocks (in float32, with its
-rounding allowed for); only the blocks whose bound does not clear the level are
-evaluated, exactly.  Which rows are certified depends on how smooth they are; the
-answers never do.  Bounds at ``x`` also bound every point between ``origin`` and
-``x`` (:meth:`SmoothConstraints.toward_origin`), so a pull-back towards the origin
-needs no new product.
+where ``g_k`` is the row's sum, ``a_B + tau_k b_B + tau_k^2 c_B`` the least-squares
+parabola through the block's centred rows over their positions ``tau_k`` in the block
+(centred: the rows drift smoothly along a track) and ``e_k`` what is left, bounded
+both as ``|e_k @ d'| <= |e_k| |d'|`` and as ``<= max_k |e_k| @ |d'|`` (per vertex: a
+drag moves a few vertices most).  Centring matters: a temporal drag shifts every
+vertex by a similar amount, ``mean(d)`` is large and ``g_k`` (the change of the
+padding weight between two frames) is zero inside the cage.  A block's lower bound
+costs one ``(4 blocks, n)`` product for all blocks (in float32, with its rounding
+allowed for) and the parabola's minimum over the block; only the blocks whose bound
+does not clear the level are evaluated, exactly.  A line instead of the parabola
+left 8,100 of Table 2 row (e)'s 72,000 blocks uncertified at its snapback's answer,
+7,400 of them with every value above ``1e-3``; the parabola about 1,400.  Which
+rows are certified depends on how smooth they are; the answers never do.  Bounds at
+``x`` also bound every point between ``origin`` and ``x``
+(:meth:`SmoothConstraints.toward_origin`), so a pull-back towards the origin needs no
+new product.
 
 A constraint's exact value is ``s_k(origin) + g_k mean(d) + rows'_k @ d'`` (the
 same affine function, rounded differently from ``rows_k @ x + consts_k``: about
@@ -33,8 +37,15 @@ import numpy as np
 
 #: Relative allowance for float64 rounding in a block's bound, of the bound's terms.
 ROUNDING = 1e-9
-#: Allowance for the float32 product ``a_B @ d'``, relative to ``|a_B| |d'|``.
-ROUNDING_32 = 1e-5
+#: Unit roundoff of float32: the bound's products are in float32, and a product of
+#: ``n`` terms is off by at most ``(n + 2)`` times this of its terms' sizes (the
+#: operands' own rounding included).
+UNIT_32 = 2.0 ** -24
+#: Roundings of the float32 arithmetic on a block's parabola after its product (the
+#: least value over the block), each relative to the parabola's terms.
+ELEMENTWISE_32 = 8
+#: Constraints per chunk of the set-up's fits: bounds its temporary arrays.
+CHUNK = 65536
 
 
 class SmoothConstraints:
@@ -48,8 +59,14 @@ class SmoothConstraints:
         Where the values are precomputed; bounds are tightest near it.
     block : int
         Consecutive constraints per block, >= 2 (the last block may be shorter).
-        16 leaves about 100 of 7,200 blocks to evaluate after a Table 2 row (d)
-        snapback, against 500 for a constant fit.
+
+    Attributes
+    ----------
+    n_blocks : int
+    at_origin : (q,) float64
+        The constraints' values at ``origin``.
+    sums : (q,) float64
+        The rows' sums.
     """
 
     def __init__(self, rows: np.ndarray, consts: np.ndarray, origin: np.ndarray,
@@ -70,23 +87,38 @@ class SmoothConstraints:
         self._centred = _blocks(rows - (sums / n)[:, None], self.block)
         self.at_origin = c.reshape(-1)[:q]
         self.sums = g.reshape(-1)[:q]
+        nb = self.n_blocks = len(c)
         tau = np.arange(self.block) - (self.block - 1) / 2
-        self._tau_max = float(tau[-1])
-        nb = len(c)
-        mean = self._centred.mean(axis=1)
-        slope = np.einsum("k,bkn->bn", tau, self._centred) / float(tau @ tau)
-        line = mean[:, None, :] + tau[None, :, None] * slope[:, None, :]
-        self._rest = np.linalg.norm(self._centred - line, axis=2).max(axis=1)
-        # The bounds' product reads (2 blocks, n) each call: float32 halves it.
-        self._fit32 = np.stack([mean, slope], axis=1).reshape(2 * nb, n).astype(np.float32)
+        self._tau_max = t = float(tau[-1])
+        # Least squares parabola per block (least norm for b = 2, where a line is exact).
+        powers = tau[:, None] ** np.arange(3)
+        fit_of = np.linalg.pinv(powers)                          # (3, b)
+        fit = np.empty((nb, 3, n))
+        self._rest = np.empty(nb)
+        rest_abs = np.empty((nb, n))
+        for start in range(0, nb, CHUNK // self.block):
+            part = self._centred[start:start + CHUNK // self.block]
+            coef = np.einsum("jk,bkn->bjn", fit_of, part)
+            left = part - np.einsum("kj,bjn->bkn", powers, coef)
+            end = start + len(part)
+            fit[start:end] = coef
+            self._rest[start:end] = np.linalg.norm(left, axis=2).max(axis=1)
+            rest_abs[start:end] = np.abs(left).max(axis=1)
+        # The bounds' products read (4 blocks, n) each call: float32 halves it.  The
+        # residuals' sizes are rounded up, lest the cast make them smaller.
+        self._r32 = (n + 2 + ELEMENTWISE_32) * UNIT_32
+        self._fit32 = fit.transpose(1, 0, 2).reshape(3 * nb, n).astype(np.float32)
+        self._rest_abs32 = np.nextafter(rest_abs.astype(np.float32), np.float32(np.inf))
         # The bound's terms, each lowered by its rounding allowance (relative to the
-        # term's size; the float32 product's relative to |a_B| + tau |b_B|).
+        # term's size; the float32 products' relative to |a_B| + tau |b_B| + tau^2 |c_B|
+        # and to max_k |e_k| @ |d'|).
         self._c_min = c.min(axis=1)
         self._c_low = self._c_min - ROUNDING * np.abs(c).max(axis=1)
         g_abs = ROUNDING * np.abs(g).max(axis=1)
         self._g_up, self._g_down = g.min(axis=1) - g_abs, g.max(axis=1) + g_abs
-        fit_norm = np.linalg.norm(mean, axis=1) + self._tau_max * np.linalg.norm(slope, axis=1)
-        self._spread = self._rest + ROUNDING * (self._rest + fit_norm) + ROUNDING_32 * fit_norm
+        norms = np.linalg.norm(fit, axis=2)
+        fit_norm = norms[:, 0] + t * norms[:, 1] + t * t * norms[:, 2]
+        self._spread = ROUNDING * (self._rest + fit_norm) + self._r32 * fit_norm
 
     def rows(self, index: np.ndarray) -> np.ndarray:
         """Rows ``(j, n)`` of the constraints ``index``."""
@@ -104,12 +136,36 @@ class SmoothConstraints:
     def bounds(self, x: np.ndarray) -> np.ndarray:
         """A lower bound ``(blocks,)`` on the values of each block at ``x (n,)``."""
         shift, d = self._split(x)
-        fit = (self._fit32 @ d.astype(np.float32)).reshape(-1, 2)
+        d32 = d.astype(np.float32)
+        a, b, c = (self._fit32 @ d32).reshape(3, -1)
+        t = np.float32(self._tau_max)
+        # The parabola's least value over [-t, t]: at an end, less (c t - |b|/2)^2 / c
+        # when its vertex lies inside (c t > |b| / 2, so c > 0).
+        b = np.abs(b)
+        lowest = a + (c * t - b) * t
+        inside = c * t - 0.5 * b
+        np.maximum(inside, 0, out=inside)
+        inside *= inside
+        lowest -= np.divide(inside, c, out=np.zeros_like(c), where=inside > 0)
+        size = float(np.linalg.norm(d))
+        rest = (self._rest_abs32 @ np.abs(d32)).astype(np.float64) * (1 + self._r32)
         bound = self._c_low + shift * (self._g_up if shift >= 0 else self._g_down)
-        bound += fit[:, 0]
-        bound -= self._tau_max * np.abs(fit[:, 1])
-        bound -= float(np.linalg.norm(d)) * self._spread
+        bound += lowest
+        bound -= np.minimum(self._rest * size, rest)
+        bound -= size * self._spread
         return bound
+
+    def likely_lowest(self, x: np.ndarray, blocks: np.ndarray) -> np.ndarray:
+        """``(j,)`` in each of the blocks ``blocks (j,)`` the constraint its parabola
+        puts lowest at ``x (n,)``: an estimate (the residuals left out) of where the
+        block's least value is, from a ``(3 j, n)`` product."""
+        blocks = np.asarray(blocks, dtype=np.int64)
+        shift, d = self._split(x)
+        fit = self._fit32.reshape(3, self.n_blocks, self.n)[:, blocks].reshape(-1, self.n)
+        a, b, c = (fit @ d.astype(np.float32)).reshape(3, -1, 1)
+        tau = np.arange(self.block) - self._tau_max
+        estimate = a + tau * (b + tau * c) + self._c[blocks] + self._g[blocks] * shift
+        return np.minimum(blocks * self.block + np.argmin(estimate, axis=1), self.q - 1)
 
     def toward_origin(self, bounds: np.ndarray, fraction: float) -> np.ndarray:
         """Block bounds at ``origin + fraction (x - origin)`` from ``bounds(x)``.
@@ -132,9 +188,19 @@ class SmoothConstraints:
             All others are ``>= level`` (certified by their block's bound, or evaluated).
         """
         bounds = self.bounds(x) if bounds is None else bounds
-        index, values = self._evaluate(x, bounds < level)
+        index, values = self.evaluate(x, np.flatnonzero(bounds < level))
         low = values < level
         return index[low], values[low]
+
+    def uncertain(self, bounds: np.ndarray, level: float = 0.0, first: int = 0) -> np.ndarray:
+        """``(j,)`` the blocks whose bound is below ``level``, the ``first`` of lowest
+        bound first (in order), where the lowest values are most likely to be."""
+        chosen = np.flatnonzero(bounds < level)
+        if len(chosen) > first > 0:
+            chosen = chosen[np.argpartition(bounds[chosen], first - 1)]
+        lowest = chosen[:first]
+        chosen[:first] = lowest[np.argsort(bounds[lowest], kind="stable")]
+        return chosen
 
     def minimum(self, x: np.ndarray, bounds: np.ndarray | None = None) -> float:
         """The smallest value over all constraints at ``x`` (inf without any).
@@ -145,10 +211,10 @@ class SmoothConstraints:
         if self.q == 0:
             return np.inf
         bounds = self.bounds(x) if bounds is None else bounds
-        _, first = self._evaluate(x, bounds == bounds.min())
+        _, first = self.evaluate(x, np.flatnonzero(bounds == bounds.min()))
         best = float(first.min())
         # No block whose lower bound is above the best value found can hold a lower one.
-        _, values = self._evaluate(x, bounds < best)
+        _, values = self.evaluate(x, np.flatnonzero(bounds < best))
         return min(best, float(values.min(initial=np.inf)))
 
     def _split(self, x: np.ndarray) -> tuple[float, np.ndarray]:
@@ -156,19 +222,25 @@ class SmoothConstraints:
         shift = float(d.mean())
         return shift, d - shift
 
-    def _evaluate(self, x: np.ndarray, blocks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Exact values of every constraint in the blocks selected by a mask."""
-        chosen = np.flatnonzero(blocks)
+    def evaluate(self, x: np.ndarray, blocks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Exact values of every constraint in the blocks ``blocks (j,)`` at ``x (n,)``.
+
+        Returns
+        -------
+        index : (k,) int64
+            The constraints, block by block in the order of ``blocks``.
+        values : (k,) float64
+        """
+        chosen = np.asarray(blocks, dtype=np.int64)
         if len(chosen) == 0:
             return np.zeros(0, np.int64), np.zeros(0)
         shift, d = self._split(x)
-        values = self._centred[chosen] @ d + self._c[chosen] + self._g[chosen] * shift
+        # One (k b, n) product: a stack of (b, n) ones runs a loop of small products.
+        values = (self._centred[chosen].reshape(-1, self.n) @ d).reshape(-1, self.block)
+        values += self._c[chosen] + self._g[chosen] * shift
         index = (chosen[:, None] * self.block + np.arange(self.block)).reshape(-1)
-        values = values.reshape(-1)
-        if chosen[-1] == len(self._c) - 1:      # drop the padded copies of the last row
-            keep = index < self.q
-            return index[keep], values[keep]
-        return index, values
+        keep = index < self.q                   # not the padded copies of the last row
+        return index[keep], values.reshape(-1)[keep]
 
 
 def _blocks(values: np.ndarray, block: int) -> np.ndarray:

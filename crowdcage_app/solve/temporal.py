@@ -38,12 +38,16 @@ in OSQP with
   compresses time where a shifted cage meets the unmoved outside), so for each pair
   of consecutive frames ``(p, q)`` of one track that involves an enclosed point,
   ``t_hat_q - t_hat_p >= min_rate * (t_q - t_p)``, linear in ``u_hat_x``.  A cage
-  may enclose 10^5 frames, so these rows enter the QP lazily: it starts with the
-  pairs most sensitive to the vertices, and after each solve every pair is checked
-  and the violated ones are added (cutting planes); rows stay for later calls.  The
-  checks are exact but cheap: consecutive pairs have nearly equal rows, and
+  may enclose 10^6 frames, so these rows enter the QP lazily: it starts with the
+  pairs most sensitive to the vertices, and after each solve the most violated pairs
+  of distinct directions are added (cutting planes) until a check of every pair
+  finds none; rows stay for later calls.  The checks are exact but cheap:
+  consecutive pairs have nearly equal rows, and
   :class:`~crowdcage_app.solve.smooth_constraints.SmoothConstraints` bounds blocks
-  of them at once, evaluating only the blocks near their floor.
+  of them at once, evaluating only the blocks near their floor; while many pairs
+  are violated, a round looks only in the blocks of lowest bound.  A pair added for a
+  small violation is held as far above the floor in the QP (``TAIL_MARGIN``), for
+  its neighbours along the track.
 
 Guarantee: the rest configuration satisfies every constraint (ratio 1, rate 1;
 strictly when ``h_min < 1 < h_max``), and the feasible set is convex, so whatever
@@ -52,12 +56,13 @@ segment to the rest times, just far enough for every interval and every pair to
 hold.  The returned times therefore increase strictly along every track (rate
 ``>= min_rate``), checked on all pairs before returning.
 
-OSQP is warm-started: the object is kept and only ``q`` changes between calls with
-the same rows.  ADMM is slow on degenerate optima, and a time floor active along a
-stretch of frames is one (consecutive pairs give nearly parallel rows), so when OSQP
-reaches ``max_iter`` the interior-point Clarabel solves that QP instead.  Only when
-both fail does snapback raise :class:`~crowdcage_app.solve.snapback.SnapbackError`,
-as the spatial one does; the caller keeps the times before the drag.
+A QP with new rows is solved by the interior-point Clarabel, whose answer, primal
+and dual, warm-starts OSQP for later calls with the same rows, where only ``q``
+changes.  ADMM is slow on degenerate optima, and a time floor active along a stretch
+of frames is one (consecutive pairs give nearly parallel rows), so when OSQP reaches
+``max_iter`` Clarabel solves that QP too.  Only when both fail does snapback raise
+:class:`~crowdcage_app.solve.snapback.SnapbackError`, as the spatial one does; the
+caller keeps the times before the drag.
 
 ``solve`` is the interactive drag and guarantees nothing; ``snapback`` runs on
 release.
@@ -85,15 +90,31 @@ _SOLVED = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURA
 ROUNDING = 1e-12
 #: A pair joins the QP when its rate is this far (times ``min_rate``) below the floor.
 #: Smaller violations are within the QP solvers' accuracy and the pull-back removes
-#: them; chasing them made every re-solve find new ones (1e-6: a warm Table 2 row e
+#: them; chasing them made every re-solve find new ones (at 1e-6 a warm Table 2 row e
 #: snapback took 3 rounds where 1e-4 takes 1).
 ADD_TOLERANCE = 1e-4
 #: The rows added in one cutting-plane round differ in direction: each has ``|cos| <=``
 #: this with every row added before it in the round.  The most violated pairs are
-#: neighbouring frames with nearly parallel rows, which add little and slow OSQP down
-#: (row e's first snapback: 2.28 s in 37 rounds with the plain n most violated, 0.71 s
-#: in 16 with distinct ones; its QPs 1.5 -> 0.03 s).
+#: neighbouring frames with nearly parallel rows, which add little and slow the QP
+#: down (row e's first snapback took 37 rounds with the plain n most violated, 16
+#: with distinct ones, which also took the QPs a fiftieth of the time).
 DISTINCT_COS = 0.95
+#: A round picks the rows it adds among this many candidates per row it may add: the
+#: worst pair of each block, most violated first.  Distinct directions need a wide
+#: pool (row e: 6 rounds with 200, 9 with 50).
+CANDIDATES = 200
+#: A round looks for its candidates first in this many blocks of pairs, those of
+#: lowest bound, where the most violated pairs are; only when none of them holds a
+#: pair to add are all blocks evaluated (row e: 6 rounds with 4,096, 9 with 2,048).
+FIRST_BLOCKS = 4096
+#: A pair added for a violation of at most this (times ``min_rate``) is held that far
+#: above the floor in the QP.  It stands for its track's frames nearby, whose rates
+#: dip between the frames the QP sees: once the QP moves, they fall below by about
+#: as much again, and the late rounds added them one a round, each round's violation
+#: a third of the last (row e: 9 rounds without, 6 with).  The margins are as small
+#: as those violations, so the answer stays the optimum to about ``1e-4`` of the
+#: energy, and the pull-back still makes every pair hold exactly.
+TAIL_MARGIN = 0.1
 
 
 @dataclass(frozen=True)
@@ -112,7 +133,8 @@ class TemporalResult:
     monotone_rows : int
         Monotonicity rows in the QP after the call.
     rebuilt : bool
-        Whether the OSQP problem was set up in this call (first call, or rows added).
+        Whether the QP's rows changed in this call (first call, or rows added), so
+        that Clarabel solved it afresh.
     fallbacks : int
         QP solves that Clarabel finished because OSQP reached ``max_iter``.
     pullback : float
@@ -308,9 +330,11 @@ class TemporalProblem:
         self.working = np.sort(np.argsort(-sensitivity, kind="stable")[:n // 2])
         self._in_working = np.zeros(len(self.pairs), dtype=bool)
         self._in_working[self.working] = True
+        self._margins = np.zeros(len(self.pairs))      # above the floor, in the QP
         self._max_iter = int(max_iter)
         self._solver: osqp.OSQP | None = None
         self._solver_rows = -1
+        self._warm: tuple[np.ndarray, np.ndarray] | None = None  # Clarabel's x, y
         self._energy = self._snap          # whose quadratic form the OSQP problem has
 
     # -- drag (eq. 10) --------------------------------------------------------------
@@ -421,7 +445,10 @@ class TemporalProblem:
         # intervals are checked first: they usually rule it out at no cost.
         free = self._onto_held(equations.solve(f), f)
         within = self._interval_pull_back(free)
-        if within[1] >= 1 - 1e-6:
+        tolerance = -ADD_TOLERANCE * self._min_rate
+        # Then the pairs' least value, which costs a few blocks' evaluation where the
+        # pull-back's list of every pair below the floor would cost them all.
+        if within[1] >= 1 - 1e-6 and self._rates.minimum(free) >= tolerance:
             x, kept = self._pull_back(free)
             low = self._lowest(x)
             if kept >= 1 - 1e-6 and low >= 0:
@@ -432,21 +459,18 @@ class TemporalProblem:
         q = 2.0 * (equations.Q @ self.u - equations.rhs(f))
         stats = {"iterations": 0, "rounds": 0, "rebuilt": False, "fallbacks": 0,
                  "qp_seconds": 0.0}
-        # OSQP starts (when set up) from the minimiser pulled back into the interval
-        # range: near the optimum.
-        step = within[0] - self.u
         x = free
-        tolerance = -ADD_TOLERANCE * self._min_rate
         while True:
-            # Cutting planes: every pair checked, the n most violated of distinct
-            # directions join the QP (their neighbours often follow without being
-            # added).  Before the first solve the check is at the unconstrained
-            # minimiser, and only if no row of the QP excludes it yet is its worst
-            # pair added, lest the QP return it; otherwise the rows stay as they are,
-            # so that a warm call need not set OSQP up again.
+            # Cutting planes: the n most violated pairs of distinct directions join
+            # the QP (their neighbours often follow without being added), and only a
+            # check of every pair that finds none to add ends the rounds
+            # (_violations).  Before the first solve the check is at the
+            # unconstrained minimiser, and only if no row of the QP excludes it yet
+            # is its worst pair added, lest the QP return it; otherwise the rows stay
+            # as they are, so that a warm call need not set OSQP up again.
             if stats["rounds"]:
                 bounds = self._rates.bounds(x)
-                low_pairs = self._rates.below(x, bounds=bounds)
+                low_pairs = self._violations(x, bounds, tolerance)
                 index, values = low_pairs
                 take = self.n
             elif self._intervals_hold(x) and (self._rates.values(x, self.working) >= 0).all():
@@ -454,14 +478,17 @@ class TemporalProblem:
                 take = 1
             else:
                 index, values, take = np.zeros(0, np.int64), np.zeros(0), 0
-            violated = values < tolerance
-            missing = ~self._in_working[index] & violated
+            missing = ~self._in_working[index] & (values < tolerance)
             if stats["rounds"] and not missing.any():
                 break
-            added = self._distinct(index[missing][np.argsort(values[missing])], take)
+            added = self._distinct(self._worst_per_block(index[missing], values[missing]), take)
+            if stats["rounds"]:
+                shortfall = -self._rates.values(x, added)
+                small = shortfall <= TAIL_MARGIN * self._min_rate
+                self._margins[added[small]] = shortfall[small]
             self.working = np.union1d(self.working, added)
             self._in_working[added] = True
-            step = self._solve_qp(q, step, stats)
+            step = self._solve_qp(q, stats)
             if step is None:
                 why = "neither OSQP nor Clarabel solved the QP"
                 raise SnapbackError(f"temporal snapback failed: {why}", self._result(
@@ -475,28 +502,34 @@ class TemporalProblem:
                 start, t0, "qp", self._rates.minimum(start), kept, why=why, **stats))
         return x, self._result(x, t0, "qp", low, kept, **stats)
 
-    def _solve_qp(self, q: np.ndarray, step: np.ndarray, stats: dict) -> np.ndarray | None:
+    def _solve_qp(self, q: np.ndarray, stats: dict) -> np.ndarray | None:
         """The step from the rest times solving the QP over the working set, or None.
 
-        OSQP warm-started at ``step``, Clarabel when OSQP stalls.
-
-        OSQP (ADMM) is fast warm but slow on degenerate vertices, and time floors
-        active along a stretch of frames are exactly that (consecutive pairs give
-        nearly parallel rows); the interior-point Clarabel is not, so it takes over
-        when OSQP hits ``max_iter``.
+        A working set met for the first time goes to the interior-point Clarabel: a
+        cutting-plane round changes the QP's rows, and ADMM (OSQP) started there took
+        700-2,500 iterations per round at Table 2 row (e) and answered to ``1e-5``,
+        which let every round find new pairs just beyond ``ADD_TOLERANCE``.  Clarabel's
+        answer, primal and dual, then warm-starts OSQP for the next call on the same
+        rows, which is a few iterations when the targets changed little.  OSQP is slow
+        on degenerate vertices, and time floors active along a stretch of frames are
+        exactly that (consecutive pairs give nearly parallel rows), so Clarabel also
+        takes over when OSQP hits ``max_iter``.
         """
         stats["rounds"] += 1
         if self._solver_rows != len(self.working):
-            self._setup(q, step)
+            self._solver, self._solver_rows = None, len(self.working)
             stats["rebuilt"] = True
+        elif self._solver is None:
+            self._setup(q)
         else:
             self._solver.update(q=q)
-        out = self._solver.solve(raise_error=False)
-        stats["iterations"] += out.info.iter
-        stats["qp_seconds"] += out.info.solve_time + out.info.setup_time
-        if out.info.status_val in _SOLVED and np.isfinite(out.x).all():
-            return out.x
-        stats["fallbacks"] += 1
+        if self._solver is not None:
+            out = self._solver.solve(raise_error=False)
+            stats["iterations"] += out.info.iter
+            stats["qp_seconds"] += out.info.solve_time + out.info.setup_time
+            if out.info.status_val in _SOLVED and np.isfinite(out.x).all():
+                return out.x
+            stats["fallbacks"] += 1
         P, A, lower, upper = self._qp_matrices()
         A = A.tocsr()
         equal = lower == upper
@@ -505,6 +538,9 @@ class TemporalProblem:
         # two-sided rows become two.
         settings = clarabel.DefaultSettings()
         settings.verbose = False
+        # Without iterative refinement of its linear solves Clarabel takes as many
+        # iterations on these small QPs, each cheaper.
+        settings.iterative_refinement_enable = False
         solver = clarabel.DefaultSolver(
             P, q, sp.vstack([A[equal], A[finite_hi], -A[finite_lo]], format="csc"),
             np.concatenate([upper[equal], upper[finite_hi], -lower[finite_lo]]),
@@ -514,16 +550,69 @@ class TemporalProblem:
         stats["iterations"] += solution.iterations
         stats["qp_seconds"] += solution.solve_time
         xc = np.array(solution.x)
-        if solution.status in (clarabel.SolverStatus.Solved,
-                               clarabel.SolverStatus.AlmostSolved) and np.isfinite(xc).all():
-            return xc
-        return None
+        solved = (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved)
+        if solution.status not in solved or not np.isfinite(xc).all():
+            self._solver_rows = -1          # nothing to warm-start OSQP from
+            return None
+        # OSQP's multipliers, one per row of A: P x + q + A^T y = 0 (Clarabel's
+        # P x + q + A_c^T z = 0 with the lower rows negated).
+        z = np.array(solution.z)
+        y = np.zeros(len(lower))
+        k_eq, k_hi = int(equal.sum()), int(finite_hi.sum())
+        y[equal] = z[:k_eq]
+        y[finite_hi] += z[k_eq:k_eq + k_hi]
+        y[finite_lo] -= z[k_eq + k_hi:]
+        self._warm = (xc, y)
+        if self._solver is not None:
+            self._solver.warm_start(x=xc, y=y)
+        return xc
 
     # -- internals --------------------------------------------------------------------
+    def _violations(self, x: np.ndarray, bounds: np.ndarray, tolerance: float
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """Pairs to add at ``x``, or every pair below the floor there, with their values.
+
+        ``bounds`` are the pairs' block bounds at ``x``.  While the QP's answer is far
+        from feasible most blocks hold violated pairs, and evaluating them all would
+        only rank pairs that the round will not add: first, in each of the
+        :data:`FIRST_BLOCKS` blocks of lowest bound, the pair its parabola puts lowest
+        is evaluated, and if one missing from the working set is below ``tolerance``
+        these are the candidates.  Otherwise every uncertain block is evaluated, a
+        complete check (the only one that can end the cutting planes).
+
+        Returns
+        -------
+        index : (j,) int64
+        values : (j,) float64
+            Grouped by block.
+        """
+        order = self._rates.uncertain(bounds, first=FIRST_BLOCKS)
+        index = self._rates.likely_lowest(x, order[:FIRST_BLOCKS])
+        values = self._rates.values(x, index)
+        if (~self._in_working[index] & (values < tolerance)).any():
+            return index, values
+        index, values = self._rates.evaluate(x, order)
+        low = values < 0
+        return index[low], values[low]
+
+    def _worst_per_block(self, index: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """The pairs ``index`` (grouped by block, as evaluated) most violated first,
+        only the worst of each block: a block's pairs are consecutive frames with
+        nearly parallel rows."""
+        if not len(index):
+            return index
+        block = index // self._rates.block
+        starts = np.flatnonzero(np.r_[True, block[1:] != block[:-1]])
+        least = np.minimum.reduceat(values, starts)
+        at = np.flatnonzero(values == np.repeat(least, np.diff(np.r_[starts, len(values)])))
+        _, first = np.unique(block[at], return_index=True)     # ties: the earliest pair
+        worst = at[first]
+        return index[worst[np.argsort(values[worst], kind="stable")]]
+
     def _distinct(self, candidates: np.ndarray, take: int) -> np.ndarray:
         """Up to ``take`` of the pairs ``candidates`` (most violated first), greedily in
         order, skipping any within :data:`DISTINCT_COS` of one already taken."""
-        candidates = candidates[:50 * take]
+        candidates = candidates[:CANDIDATES * take]
         if take <= 1 or len(candidates) <= 1:
             return candidates[:take]
         rows = self._rates.rows(candidates)
@@ -603,7 +692,10 @@ class TemporalProblem:
     def _qp_matrices(self):
         """``P`` (upper triangle), ``A`` (CSC) and the bounds of the QP over the working
         set, in the step from the rest times."""
-        lower = -self._rates.at_origin[self.working]
+        origin = self._rates.at_origin[self.working]
+        # TAIL_MARGIN's margins, at most half of what a row has at the origin, where the
+        # QP's step starts and every row must hold.
+        lower = np.minimum(self._margins[self.working], 0.5 * np.maximum(origin, 0.0)) - origin
         return (sp.csc_matrix(np.triu(2.0 * self._energy.Q)),
                 sp.csc_matrix(np.vstack([self._D, self._F[self._held],
                                          self._rates.rows(self.working)])),
@@ -611,8 +703,9 @@ class TemporalProblem:
                 np.concatenate([self.hi - self._d0, self._held_bound,
                                 np.full(len(lower), np.inf)]))
 
-    def _setup(self, q: np.ndarray, step: np.ndarray) -> None:
-        """(Re)build the OSQP problem for the current working set, warm-started at ``step``."""
+    def _setup(self, q: np.ndarray) -> None:
+        """Build the OSQP problem for the current working set, warm-started at the last
+        Clarabel answer on it."""
         P, A, lower, upper = self._qp_matrices()
         # Naming the backend skips OSQP's probing for CUDA and MKL by failed imports,
         # which costs more than a warm solve.
@@ -622,8 +715,7 @@ class TemporalProblem:
         self._solver.setup(P, q, A, lower, upper, verbose=False, polishing=True,
                            eps_abs=1e-5, eps_rel=1e-5, max_iter=self._max_iter,
                            check_termination=5)
-        self._solver.warm_start(x=step)
-        self._solver_rows = len(self.working)
+        self._solver.warm_start(*self._warm)
 
     def _result(self, x: np.ndarray, t0: float, method: str, low: float, pullback: float = 1.0,
                 why: str = "", iterations: int = 0, rounds: int = 0, rebuilt: bool = False,
