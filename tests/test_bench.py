@@ -206,14 +206,40 @@ def test_bench_scene_ties_neighbours_that_walk_side_by_side():
 
 def test_collision_figure_on_the_crossing(capsys):
     assert cli.main(["--json", "--rows", "none", "--repeat", "3", "--collision-radius", "0.3",
-                     "--simulation", "none"]) == 0
+                     "--simulation", "none", "--no-crossing-1000"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert data["rows"] == []
     figures = data["collisions"]
     assert figures["radius"] == 0.3 and len(figures["collision_runs_ms"]) == 3
     assert figures["collision_ms"] == sorted(figures["collision_runs_ms"])[1] > 0
     assert figures["pairs_closer_than_r_before"] > 0
+    assert figures["waiting"] == 0 and figures["auto"]["chosen"] == "push"
     assert [t["row"] for t in data["targets"]] == ["crossing"]
+    assert data["targets"][0]["limit"] == cli.COLLISION_LIMIT_MS
+
+
+def test_collision_scaling_figure_compares_the_1000_walker_crossing(monkeypatch, capsys):
+    import crowdcage_app.edit.collision_edit as collision_edit
+    import crowdcage_app.scene.samples as samples
+
+    seen, large = [], object()
+
+    def fake(scene, radius, repeat=1, **_):
+        seen.append(scene)
+        big = scene is large
+        return {"collision_ms": 4000.0 if big else 250.0, "collision_runs_ms": [1.0],
+                "pairs_closer_than_r_before": 9, "pairs_closer_than_r_after": 0,
+                "deviation_max_m": 1.0, "waiting": 3, "wait_max_s": 2.0}
+
+    monkeypatch.setattr(collision_edit, "bench_collisions", fake)
+    monkeypatch.setattr(samples, "crossing_1000", lambda: large)
+    assert cli.main(["--rows", "none", "--simulation", "none"]) == 0
+    out = capsys.readouterr().out
+    assert seen[1] is large
+    assert "collisions on the 1,000-walker crossing: 4000 ms (16.0 x)" in out
+    assert "target row crossing: collision_ms <= 500" in out and "(ratio 0.50): met" in out
+    assert "collision_1000_ms / collision_ms <= 10 with no pair closer than r: 16.00 vs 10.00 " \
+           "(ratio 1.60): MISSED" in out
 
 
 def test_a_long_session_reports_memory_and_what_the_history_holds(capsys):

@@ -311,12 +311,20 @@ def one_cage(members, delta, t0=4.0, t1=5.0, ramp=0.5):
                     members=np.array([k]))
 
 
+def displacement(tracks, *args, **kwargs):
+    """:func:`cage_displacement` of every path point, ``(P, 2)``: zero where no cage holds it."""
+    rows, shift, _ = cage_displacement(tracks, *args, **kwargs)
+    out = np.zeros_like(tracks.points)
+    out[rows] = shift
+    return out
+
+
 def test_a_push_back_along_the_walk_is_cut_so_the_walker_keeps_half_its_speed():
     scene = make_scene([straight((0.0, 0.0), (1.3, 0.0), 10.0)], fps=30.0)
     tracks = Tracks.build(scene.points, scene.times, scene.offsets)
     plan = one_cage([0], (-0.3, 0.2))
-    free, _ = cage_displacement(tracks, plan)
-    held, _ = cage_displacement(tracks, plan, walk=tracks, progress=0.5)
+    free = displacement(tracks, plan)
+    held = displacement(tracks, plan, walk=tracks, progress=0.5)
     inside = (scene.times >= 4.0) & (scene.times <= 5.0)
     assert np.allclose(free[inside], [-0.3, 0.2])
     # Half of the push along the walk would still slow it below half its speed: a
@@ -332,7 +340,7 @@ def test_a_push_towards_a_wall_is_cut_so_no_frame_comes_too_near():
                        obstacles=[wall])
     tracks = Tracks.build(scene.points, scene.times, scene.offsets)
     field = ObstacleField.build(scene.obstacles.points, scene.obstacles.offsets, 0.5)
-    shift, _ = cage_displacement(tracks, one_cage([0, 1], (0.0, -0.8)), field=field)
+    shift = displacement(tracks, one_cage([0, 1], (0.0, -0.8)), field=field)
     near, far = scene.frames(0), scene.frames(1)
     inside = (scene.times[near] >= 4.0) & (scene.times[near] <= 5.0)
     assert np.allclose(shift[near][inside], [0.0, -0.4])       # half keeps 0.5 m from the wall

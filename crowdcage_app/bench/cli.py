@@ -14,6 +14,11 @@ After the table, one line per performance target (DESIGN.md, issue 4): met or
 missed, with the ratio of the figure to its limit.  ``--json`` prints one JSON
 object, ``{"repeat": N, "rows": [...], "targets": [...]}``, and nothing else.
 
+Then the collision figure: ``collision_ms`` on ``sample_scenes/crossing.crowd`` at
+``--collision-radius`` (0.5 m; 0 skips it) and, unless ``--no-crossing-1000``,
+``collision_1000_ms`` on the 1,000-walker crossing made in memory and their ratio,
+with a target line each (issue 16).
+
 Then the simulation figure: the bundled corridor scenario walked by JuPedSim, as
 agent-seconds simulated per second (``--simulation SCENARIO`` for another,
 ``--simulation none`` to skip it).
@@ -46,6 +51,10 @@ DEFAULT_REPEAT = 20
 #: Most runs of the collision figure (at r = 0.5 each takes tens of seconds: the
 #: walkers plan their pace and lanes; at 0.3 about a second).
 COLLISION_REPEAT = 3
+#: Issue 16: the 100-walker crossing at most this (ms), the 1,000-walker one at most
+#: this many times that.
+COLLISION_LIMIT_MS = 500.0
+COLLISION_SCALING = 10.0
 #: Row (f), issue 16: the peak memory of editing it (MiB) and the lasso of everyone (ms).
 PEAK_LIMIT_MB = 12 * 1024.0
 LASSO_LIMIT_MS = 10_000.0
@@ -142,18 +151,37 @@ def _target_line(t: dict) -> str:
             f"(ratio {t['ratio']:.2f}): {verdict}")
 
 
-def _collisions(radius: float, repeat: int) -> dict:
+def _collisions(radius: float, repeat: int, large: bool) -> dict:
     """``collision_ms`` on the crossing sample, the median of up to
-    :data:`COLLISION_REPEAT` runs, and its target (under 1 s, none left)."""
+    :data:`COLLISION_REPEAT` runs, and its target (at most
+    :data:`COLLISION_LIMIT_MS`, none left); with ``large`` also ``collision_1000_ms``
+    on :func:`~crowdcage_app.scene.samples.crossing_1000` (one run, its figures in
+    ``crossing_1000``) and its target: at most :data:`COLLISION_SCALING` times the
+    100-walker figure, none left.  ``targets`` lists them."""
     from ..edit.collision_edit import bench_collisions
+    from ..scene.samples import crossing_1000
 
     figures = bench_collisions(SAMPLE_SCENES / "crossing.crowd", radius=radius,
                                repeat=min(repeat, COLLISION_REPEAT))
     figures["radius"] = radius
-    met = figures["collision_ms"] < 1000.0 and figures["pairs_closer_than_r_after"] == 0
-    figures["target"] = {"row": "crossing", "target": "collision_ms < 1000 with no pair closer than r",
-                         "value": figures["collision_ms"], "limit": 1000.0,
-                         "ratio": figures["collision_ms"] / 1000.0, "met": bool(met)}
+    small = figures["collision_ms"]
+    met = small <= COLLISION_LIMIT_MS and figures["pairs_closer_than_r_after"] == 0
+    figures["targets"] = [{"row": "crossing",
+                           "target": f"collision_ms <= {COLLISION_LIMIT_MS:.0f} with no pair "
+                                     f"closer than r", "value": small,
+                           "limit": COLLISION_LIMIT_MS, "ratio": small / COLLISION_LIMIT_MS,
+                           "met": bool(met)}]
+    if large:
+        big = bench_collisions(crossing_1000(), radius=radius, repeat=1)
+        figures["crossing_1000"] = big
+        figures["collision_1000_ms"] = big["collision_ms"]
+        figures["collision_scaling"] = scaling = big["collision_ms"] / small
+        met = scaling <= COLLISION_SCALING and big["pairs_closer_than_r_after"] == 0
+        figures["targets"].append({
+            "row": "crossing_1000",
+            "target": f"collision_1000_ms / collision_ms <= {COLLISION_SCALING:g} with no pair "
+                      f"closer than r", "value": scaling, "limit": COLLISION_SCALING,
+            "ratio": scaling / COLLISION_SCALING, "met": bool(met)})
     return figures
 
 
@@ -173,8 +201,11 @@ def run_gui(rows: Sequence[str], repeat: int | None, as_json: bool) -> int:
         results.append(run_gui_bench(row=row, **options))
         if not as_json:
             for key, value in results[-1].items():
-                print(f"{key}: {value:.2f}" if isinstance(value, float) else f"{key}: {value}",
-                      flush=True)
+                if key != "targets":
+                    print(f"{key}: {value:.2f}" if isinstance(value, float)
+                          else f"{key}: {value}", flush=True)
+            for target in results[-1].get("targets", ()):
+                print(_target_line(target), flush=True)
     if as_json:
         print(json.dumps(results[0] if len(results) == 1 else {"rows": results}, indent=1))
     return 0
@@ -214,6 +245,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--collision-radius", type=float, default=0.5, metavar="R",
                         help="radius of the collision figure on sample_scenes/crossing.crowd "
                              "(default 0.5 m; 0 skips it)")
+    parser.add_argument("--crossing-1000", action=argparse.BooleanOptionalAction, default=True,
+                        help="with the collision figure, also the 1,000-walker crossing (made "
+                             "in memory, one run of minutes) and the scaling ratio "
+                             "(default: yes)")
     parser.add_argument("--simulation", default=str(SCENARIOS / "corridor.json"),
                         metavar="SCENARIO",
                         help="scenario of the simulation figure (default: the bundled "
@@ -264,8 +299,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     checks = targets(results)
     collisions = None
     if args.collision_radius > 0:
-        collisions = _collisions(args.collision_radius, repeat)
-        checks.append(collisions.pop("target"))
+        collisions = _collisions(args.collision_radius, repeat, args.crossing_1000)
+        checks.extend(collisions.pop("targets"))
     simulation = None
     if simulate:
         from .simulation import bench_simulation
@@ -282,6 +317,13 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"{collisions['collision_ms']:.0f} ms, pairs closer than r "
               f"{collisions['pairs_closer_than_r_before']} -> "
               f"{collisions['pairs_closer_than_r_after']}")
+        if "crossing_1000" in collisions:
+            big = collisions["crossing_1000"]
+            print(f"collisions on the 1,000-walker crossing: {big['collision_ms']:.0f} ms "
+                  f"({collisions['collision_scaling']:.1f} x), pairs closer than r "
+                  f"{big['pairs_closer_than_r_before']} -> {big['pairs_closer_than_r_after']}, "
+                  f"paths moved up to {big['deviation_max_m']:.2f} m, {big['waiting']} wait "
+                  f"up to {big['wait_max_s']:.1f} s")
     if simulation is not None:
         print(f"simulation of {Path(simulation['scenario']).name} ({simulation['model']}): "
               f"{simulation['agents']} agents, {simulation['simulated_s']:.1f} s in "

@@ -192,16 +192,16 @@ def summary(report: dict[str, Any]) -> str:
     return "; ".join(parts)
 
 
-def bench_collisions(scene_path: str | Path = "sample_scenes/crossing.crowd",
+def bench_collisions(scene_path: str | Path | Scene = "sample_scenes/crossing.crowd",
                      radius: float = 0.5, strategy: str = "auto", repeat: int = 1
                      ) -> dict[str, Any]:
     """Time collision avoidance on a scene file (the paper's Figure 8 figure).
 
     Parameters
     ----------
-    scene_path : str or Path
-        A ``.crowd`` file; a relative path is tried from the working folder, then
-        from the repository.
+    scene_path : str, Path or Scene
+        A ``.crowd`` file (a relative path is tried from the working folder, then
+        from the repository), or a scene (reported by its ``metadata["sample"]``).
     radius : float
     strategy : str
         Default ``"auto"``, what an animator gets from :func:`avoid_collisions`
@@ -220,10 +220,13 @@ def bench_collisions(scene_path: str | Path = "sample_scenes/crossing.crowd",
     """
     from ..scene.fileformat import load_scene
 
-    path = Path(scene_path)
-    if not path.is_absolute() and not path.exists():
-        path = Path(__file__).resolve().parents[2] / path
-    scene = load_scene(path)
+    if isinstance(scene_path, Scene):
+        scene, scene_path = scene_path, scene_path.metadata.get("sample", "scene")
+    else:
+        path = Path(scene_path)
+        if not path.is_absolute() and not path.exists():
+            path = Path(__file__).resolve().parents[2] / path
+        scene = load_scene(path)
     runs = []
     for _ in range(max(1, int(repeat))):
         start = time.perf_counter()
@@ -240,7 +243,9 @@ def bench_collisions(scene_path: str | Path = "sample_scenes/crossing.crowd",
             "iterations": report["iterations"],
             "strategy_counts": report["strategy_counts"],
             "deviation_mean_m": report["deviation"]["mean_m"],
-            "deviation_max_m": report["deviation"]["max_m"]}
+            "deviation_max_m": report["deviation"]["max_m"],
+            "waiting": report["waits"]["waiting"], "wait_max_s": report["waits"]["max_s"],
+            "wait_mean_s": report["waits"]["mean_s"], "auto": report.get("auto")}
 
 
 # -- internals ----------------------------------------------------------------------------

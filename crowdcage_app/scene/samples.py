@@ -27,6 +27,7 @@ hand; from the repository root run::
 
     python -m crowdcage_app.scene.samples [OUT_DIR] [--data ../shared/data]
                                           [--town resources/town.json | --no-town]
+                                          [--large]
 
 ``OUT_DIR`` defaults to ``sample_scenes``, ``--data`` (the folder holding
 ``trajectories/ucy_zara01``) to ``../shared/data`` and ``--town`` to
@@ -34,6 +35,9 @@ hand; from the repository root run::
 size and build time of each file.  Running it twice gives byte-identical files
 (``save_scene`` fixes the zip timestamps), and ``tests/test_samples.py`` checks that
 the shipped files equal a fresh generation.
+
+``--large`` also writes what is not shipped: ``crossing_1000.crowd`` (:func:`crossing_1000`,
+the benchmark's collision scaling figure makes it in memory).
 
 ``town.crowd`` comes last: its script inserts the sample files it names relative to
 its own folder (``../sample_scenes/march.crowd``...), so a run with the default
@@ -290,25 +294,35 @@ def march(seed: int = 0) -> Scene:
                   interactions=_interactions(points, offsets, times, a, i, a + 1, i))
 
 
-def crossing(seed: int = 0) -> Scene:
+def crossing(seed: int = 0, *, per_side: int = 25, across: int = 5, seconds: float = 22.0
+             ) -> Scene:
     """Figure 8: 100 characters from four directions crossing a narrow space.
 
-    25 from each of north, south, east and west (5 abreast, 5 deep), walking straight
-    through the central 6 m square at 1.3 +- 0.1 m/s for 22 s at 30 fps.  The groups
-    start 0-3 s apart and each walker up to 0.6 s late, so they meet in the middle
-    and collide: that is the input collision avoidance is meant to fix.  Four square
-    walls leave a cross of 6 m wide corridors.
+    ``per_side`` (25) from each of north, south, east and west (``across`` = 5 abreast,
+    5 deep), walking straight through the central square (6 m for 5 abreast, 1.2 m
+    more per walker across) at 1.3 +- 0.1 m/s for ``seconds`` (22) at 30 fps.  The
+    groups start 0-3 s apart and each walker up to 0.6 s late, so they meet in the
+    middle and collide: that is the input collision avoidance is meant to fix.  Four
+    square walls leave a cross of corridors as wide as the square.
+    :func:`crossing_1000` is the same at 10x.
 
     Returns
     -------
     Scene
-        100 characters; ``metadata["directions"]`` maps ``"from north"`` etc. to ids.
+        ``4 per_side`` characters; ``metadata["directions"]`` maps ``"from north"``
+        etc. to ids.
     """
+    for name, value, lo, hi in (("per_side", per_side, 1, 2500), ("across", across, 1, 50),
+                                ("seconds", seconds, 1.0, 600.0)):
+        if not lo <= value <= hi:
+            raise ValueError(f"crossing: {name} must be in [{lo}, {hi}], got {value!r}")
     rng = np.random.default_rng(seed)
-    fps, per_side, n_frames, half, approach, far = 30.0, 25, 661, 3.0, 12.0, 20.0
+    fps, half, approach = 30.0, 0.6 * across, 12.0
+    far = max(20.0, approach + 3.0 + -(-per_side // across))      # walls beside every start
+    n_frames = int(round(seconds * fps)) + 1
     sides = {"from north": (0.0, -1.0), "from south": (0.0, 1.0),
              "from east": (-1.0, 0.0), "from west": (1.0, 0.0)}
-    blocks = [_block(rng, per_side, 5, tuple(-approach * np.array(h)), h, spacing=(1.1, 1.0),
+    blocks = [_block(rng, per_side, across, tuple(-approach * np.array(h)), h, spacing=(1.1, 1.0),
                      jitter=0.1, speed=1.3, spread=0.1) for h in sides.values()]
     start, heading, speed = (np.concatenate(parts) for parts in zip(*blocks))
     delay = np.repeat(rng.permutation(len(sides)) * 1.0, per_side) + rng.uniform(0, 0.6, len(start))
@@ -319,10 +333,19 @@ def crossing(seed: int = 0) -> Scene:
     walls = [np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
              for x0, x1 in ((-far, -half), (half, far)) for y0, y1 in ((-far, -half), (half, far))]
     ids = np.arange(len(start)).reshape(len(sides), per_side)
-    return _scene("crossing", seed, "100 characters from four directions crossing a narrow "
-                  "space (Figure 8); collisions are expected.", offsets, points, times, fps,
+    return _scene("crossing", seed, f"{len(start)} characters from four directions crossing a "
+                  "narrow space (Figure 8); collisions are expected.", offsets, points, times, fps,
                   obstacles=Obstacles.from_polygons(walls),
                   directions={side: ids[k].tolist() for k, side in enumerate(sides)})
+
+
+def crossing_1000(seed: int = 0) -> Scene:
+    """:func:`crossing` at 10x: 1,000 characters, 250 a side in 10 lanes x 25, 46 s
+    (60 m each), corridors 12 m wide; not shipped (``python -m
+    crowdcage_app.scene.samples --large`` writes it)."""
+    scene = crossing(seed, per_side=250, across=10, seconds=46.0)
+    scene.metadata["sample"] = "crossing_1000"
+    return scene
 
 
 def racing_track(seed: int = 0) -> Scene:
@@ -536,9 +559,14 @@ def main(argv: list[str] | None = None) -> int:
     town_args.add_argument("--town", type=Path, default=None, metavar="SCRIPT",
                            help="edit script of town.crowd (default: resources/town.json)")
     town_args.add_argument("--no-town", action="store_true", help="do not write town.crowd")
+    parser.add_argument("--large", action="store_true",
+                        help="also write the samples too large to ship: crossing_1000.crowd "
+                             "(33 MB)")
     args = parser.parse_args(argv)
     args.out_dir.mkdir(parents=True, exist_ok=True)
     makers = sample_generators(args.data)
+    if args.large:
+        makers["crossing_1000"] = crossing_1000
     if not args.no_town:
         def make_town() -> Scene:
             # The edit layer sits above this one: imported here, by the command line only.

@@ -43,6 +43,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ..geometry.padding import smoothstep
 from ..scene.paths import rotate90
@@ -161,7 +162,8 @@ class CagePlan:
 
 
 def local_cages(tracks: Tracks, events: Collisions, radius: float, attempts: np.ndarray,
-                params: RelaxParams, field: ObstacleField | None = None) -> CagePlan:
+                params: RelaxParams, field: ObstacleField | None = None,
+                speed_bound: float | None = None) -> CagePlan:
     """The two cages of every collision: colliders, coherent neighbours, translations.
 
     Parameters
@@ -175,6 +177,9 @@ def local_cages(tracks: Tracks, events: Collisions, radius: float, attempts: np.
     params : RelaxParams
     field : ObstacleField, optional
         Blocks pushes towards obstacles.
+    speed_bound : float, optional
+        At least :func:`max_speed` of ``tracks`` (default: computed), for
+        :func:`near_characters`.
 
     Returns
     -------
@@ -213,53 +218,135 @@ def local_cages(tracks: Tracks, events: Collisions, radius: float, attempts: np.
         u = np.where(head_on[:, None], right, u)
     direction = np.stack([u, -u], axis=1)                                    # (E, 2, 2)
     mid = 0.5 * (pc[:, 0] + pc[:, 1])
-    everyone = np.arange(tracks.n_characters)[None, :]
-    p, before, after, h, v, present = motion_at(tracks, everyone, events.t_min[:, None],
-                                                params.heading_window)    # (E, N, ...)
+    # Members lie within r / 2 + travel of the segment from mid to `end`: a bound on
+    # how far from mid, so that only the characters near each collision are looked at.
+    window = params.heading_window
+    ce, cn = near_characters(tracks, events.t_min, mid, dist / 2 + reach + radius / 2, window,
+                             max_speed(tracks) if speed_bound is None else speed_bound)
+    ce, cn = _with_colliders(ce, cn, colliders)
+    p, before, after, h, v, present = motion_at(tracks, cn, events.t_min[ce], window)
     cos_parallel = np.cos(np.radians(params.parallel_deg))
-    rows = np.arange(n_events)
     members = []
     for side in (0, 1):
         end = pc[:, side] + reach[:, None] * direction[:, side]
-        m, e = mid[:, None, :], end[:, None, :]
+        m, e = mid[ce], end[ce]
         walking = (v >= params.stand_speed)
-        parallel = np.einsum("enk,ek->en", h, hc[:, side]) >= cos_parallel
-        coherent = np.where((vc[:, side] >= params.stand_speed)[:, None], walking & parallel,
-                            ~walking)
-        on_side = np.einsum("enk,ek->en", p - m, direction[:, side]) > 0
+        parallel = np.einsum("ck,ck->c", h, hc[ce, side]) >= cos_parallel
+        coherent = np.where(vc[ce, side] >= params.stand_speed, walking & parallel, ~walking)
+        on_side = np.einsum("ck,ck->c", p - m, direction[ce, side]) > 0
         # The path near t_min stays within `travel` of p: a cheap bound first.
         travel = np.maximum(np.hypot(*np.moveaxis(before - p, -1, 0)),
                             np.hypot(*np.moveaxis(after - p, -1, 0)))
-        ce, cn = np.nonzero(present & on_side & coherent
-                            & (point_segment_distance(p, m, e) - travel <= radius / 2))
-        mask = np.zeros_like(present)
-        mask[ce, cn] = np.minimum(
-            segment_distance(before[ce, cn], p[ce, cn], mid[ce], end[ce]),
-            segment_distance(p[ce, cn], after[ce, cn], mid[ce], end[ce])) <= radius / 2
-        mask[rows, colliders[:, 0]] = mask[rows, colliders[:, 1]] = False
-        mask[rows, colliders[:, side]] = True
-        members.append(mask)
+        rough = np.flatnonzero(present & on_side & coherent
+                               & (point_segment_distance(p, m, e) - travel <= radius / 2))
+        member = np.zeros(len(ce), dtype=bool)
+        member[rough] = np.minimum(
+            segment_distance(before[rough], p[rough], m[rough], e[rough]),
+            segment_distance(p[rough], after[rough], m[rough], e[rough])) <= radius / 2
+        member[(cn == colliders[ce, 0]) | (cn == colliders[ce, 1])] = False
+        member[cn == colliders[ce, side]] = True
+        members.append(member)
     # The paper's r / 3, or less when less parts the pair.
     step = np.minimum(params.push * radius, (params.target * radius - dist) / 2)
     delta = step[:, None, None] * direction
     if field is not None:
         # A cage is blocked when the push brings any member nearer an obstacle, too near.
-        e_, side_, c_ = np.nonzero(np.stack(members, axis=1))
-        q = p[e_, c_]
-        now = field.signed_distance(q)
-        then = field.signed_distance(q + delta[e_, side_])
         blocked = np.zeros((n_events, 2), dtype=bool)
-        np.logical_or.at(blocked, (e_, side_), (then < field.clearance) & (then < now))
+        for side, member in enumerate(members):
+            k = np.flatnonzero(member)
+            q = p[k]
+            now = field.signed_distance(q)
+            then = field.signed_distance(q + delta[ce[k], side])
+            np.logical_or.at(blocked[:, side], ce[k], (then < field.clearance) & (then < now))
         # Push the free side twice as far instead.
         for side in (0, 1):
             alone = blocked[:, side] & ~blocked[:, 1 - side]
             delta[alone, 1 - side] *= 2.0
             delta[alone, side] = 0.0
-    mask = np.stack(members, axis=1).reshape(2 * n_events, -1)               # (C, N)
-    cage, char = np.nonzero(mask)
-    return CagePlan(char=char, cage=cage, delta=delta.reshape(-1, 2), axis=hc.reshape(-1, 2),
-                    t0=np.repeat(events.t_start, 2), t1=np.repeat(events.t_end, 2),
-                    ramp=np.repeat(ramp, 2), members=mask.sum(axis=1))
+    # Cage 2 e + side; members sorted by cage, then character.
+    cage = np.concatenate([2 * ce[member] + side for side, member in enumerate(members)])
+    char = np.concatenate([cn[member] for member in members])
+    order = np.lexsort((char, cage))
+    return CagePlan(char=char[order], cage=cage[order], delta=delta.reshape(-1, 2),
+                    axis=hc.reshape(-1, 2), t0=np.repeat(events.t_start, 2),
+                    t1=np.repeat(events.t_end, 2), ramp=np.repeat(ramp, 2),
+                    members=np.bincount(cage, minlength=2 * n_events))
+
+
+def max_speed(tracks: Tracks, rows: np.ndarray | None = None) -> float:
+    """The fastest frame step of the tracks (m/s), or of the steps into and out of
+    ``rows (k,)`` (an update after only those points moved)."""
+    n = len(tracks.times)
+    # Repeats do no harm to a maximum.
+    steps = np.arange(n - 1) if rows is None else np.r_[rows - 1, rows]
+    steps = steps[(steps >= 0) & (steps < n - 1)]
+    # From a character's last frame to the next one's first is no step.
+    owner = np.searchsorted(tracks.offsets, steps, side="right")
+    steps = steps[owner == np.searchsorted(tracks.offsets, steps + 1, side="right")]
+    gap = np.take(tracks.points, steps + 1, axis=0) - np.take(tracks.points, steps, axis=0)
+    dt = np.take(tracks.times, steps + 1) - np.take(tracks.times, steps)
+    return float((np.hypot(gap[:, 0], gap[:, 1]) / dt).max(initial=0.0))
+
+
+def near_characters(tracks: Tracks, t: np.ndarray, centre: np.ndarray, reach: np.ndarray,
+                    window: float, speed_bound: float, tick: float = 0.5
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Characters whose motion over ``t[e] +- window`` may come within ``reach[e]`` of
+    ``centre[e]``: a superset, found without looking at every character per query.
+
+    Every character's position is taken at the ticks of a ``tick`` s clock nearest to
+    the queries, into one spatial index.  Between frames a track moves at most
+    ``speed_bound`` (:func:`max_speed` or more), so a position at ``t[e] +- window``
+    is within ``speed_bound (window + tick / 2)`` of the one at the nearest tick: that
+    slack is added.
+
+    Parameters
+    ----------
+    tracks : Tracks
+    t : (E,) float64
+    centre : (E, 2) float64
+    reach : (E,) float64
+    window : float
+        Seconds.
+    speed_bound : float
+        m/s.
+    tick : float
+        Seconds.
+
+    Returns
+    -------
+    event, char : (k,) int64
+        Candidate pairs, sorted by event, then character.
+    """
+    n = tracks.n_characters
+    if len(t) == 0 or n == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    slack = speed_bound * (window + tick / 2)
+    ticks, which = np.unique(np.round(t / tick), return_inverse=True)
+    positions, _ = tracks.at(np.arange(n)[None, :], ticks[:, None] * tick)       # (K, N, 2)
+    radius = reach + slack
+    # Ticks are `gap` apart on a third axis: a query only meets its own tick.
+    gap = 2.0 * float(radius.max()) + 1.0
+    tree = cKDTree(np.c_[positions.reshape(-1, 2), np.repeat(np.arange(len(ticks)) * gap, n)])
+    found = tree.query_ball_point(np.c_[centre, which * gap], radius * (1 + 1e-9) + 1e-9)
+    counts = np.array([len(f) for f in found], dtype=np.int64)
+    event = np.repeat(np.arange(len(t)), counts)
+    flat = np.fromiter((i for f in found for i in f), dtype=np.int64, count=int(counts.sum()))
+    char = flat % n
+    order = np.lexsort((char, event))
+    return event[order], char[order]
+
+
+def _with_colliders(event: np.ndarray, char: np.ndarray, colliders: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Candidate pairs plus ``(e, a_e)`` and ``(e, b_e)`` of every event, without
+    repeats, sorted by event then character."""
+    rows = np.arange(len(colliders))
+    event = np.r_[event, rows, rows]
+    char = np.r_[char, colliders[:, 0], colliders[:, 1]]
+    n = int(char.max(initial=0)) + 1
+    key = np.unique(event * n + char)
+    return key // n, key % n
 
 
 def soft_max1(x: np.ndarray) -> np.ndarray:
@@ -272,7 +359,7 @@ def cage_displacement(tracks: Tracks, plan: CagePlan, movable: np.ndarray | None
                       field: ObstacleField | None = None, walk: Tracks | None = None,
                       progress: float = 0.5, stand_speed: float = 0.2, margin: float = 0.25
                       ) -> tuple[np.ndarray, np.ndarray]:
-    """Displacement of every path point under the translated cages, and the cages.
+    """Displacement of the path points under the translated cages, and the cages.
 
     Parameters
     ----------
@@ -296,8 +383,10 @@ def cage_displacement(tracks: Tracks, plan: CagePlan, movable: np.ndarray | None
 
     Returns
     -------
-    displacement : (P, 2) float64
-        The blend-weighted pushes of all cages, divided where the weights of a
+    rows : (u,) int64
+        The path points the cages hold, ascending (the others do not move).
+    displacement : (u, 2) float64
+        Their blend-weighted pushes of all cages, divided where the weights of a
         point add up to more than 1 by :func:`soft_max1` of their sum: a point in
         several cages at once takes about their average (Jacobi averaging), and the
         field stays smooth.
@@ -310,7 +399,6 @@ def cage_displacement(tracks: Tracks, plan: CagePlan, movable: np.ndarray | None
     if movable is not None:
         gamma = gamma * movable[index]
     cage = plan.cage[row]
-    n = len(tracks.points)
     delta = plan.delta[plan.cage]                                   # (R, 2), per member
     q = np.take(tracks.points, index, axis=0)
     if walk is not None:
@@ -322,9 +410,12 @@ def cage_displacement(tracks: Tracks, plan: CagePlan, movable: np.ndarray | None
     shift = gamma[:, None] * np.take(delta, row, axis=0)
     if field is not None:
         shift *= _obstacle_share(field, q, shift, row, len(plan.char))[row, None]
-    displacement = np.stack([np.bincount(index, shift[:, 0], minlength=n),
-                             np.bincount(index, shift[:, 1], minlength=n)], axis=1)
-    total = np.bincount(index, gamma, minlength=n)
+    # Sums over the points held, not the whole crowd: a batch costs what it moves.
+    rows, held = np.unique(index, return_inverse=True)
+    n = len(rows)
+    displacement = np.stack([np.bincount(held, shift[:, 0], minlength=n),
+                             np.bincount(held, shift[:, 1], minlength=n)], axis=1)
+    total = np.bincount(held, gamma, minlength=n)
     crowded = np.flatnonzero(total > 1.0)
     displacement[crowded] /= soft_max1(total[crowded])[:, None]
     # The rectangles, in each collider's (heading, normal) frame.
@@ -337,7 +428,7 @@ def cage_displacement(tracks: Tracks, plan: CagePlan, movable: np.ndarray | None
     corners = np.stack([lo, np.c_[hi[:, 0], lo[:, 1]], hi, np.c_[lo[:, 0], hi[:, 1]]], axis=1)
     axis = plan.axis[cage[starts]]
     rectangles = corners[..., :1] * axis[:, None, :] + corners[..., 1:] * rotate90(axis)[:, None, :]
-    return displacement, rectangles
+    return rows, displacement, rectangles
 
 
 def _obstacle_share(field: ObstacleField, q: np.ndarray, shift: np.ndarray, row: np.ndarray,

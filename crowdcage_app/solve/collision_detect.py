@@ -66,14 +66,29 @@ class Tracks:
     span: float
 
     @classmethod
-    def build(cls, points: np.ndarray, times: np.ndarray, offsets: np.ndarray) -> "Tracks":
+    def build(cls, points: np.ndarray, times: np.ndarray, offsets: np.ndarray,
+              headroom: float = 0.0) -> "Tracks":
+        """Tracks over ``points (P, 2)`` and ``times (P,)`` (float64 inputs are not
+        copied); ``headroom`` seconds leave room for :meth:`retimed` to move times
+        past the latest one."""
         offsets = np.asarray(offsets, dtype=np.int64)
         times = np.asarray(times, dtype=np.float64)
         base = float(times.min()) if len(times) else 0.0
-        span = float(np.ptp(times)) + 2.0 if len(times) else 2.0
+        span = (float(np.ptp(times)) if len(times) else 0.0) + 2.0 + float(headroom)
         owner = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
         return cls(np.asarray(points, dtype=np.float64), times, offsets,
                    (times - base) + owner * span, base, span)
+
+    def retimed(self, c: int) -> None:
+        """Update the search key of character ``c`` after its times changed in place.
+
+        The new times must stay increasing, no earlier than ``base`` and less than
+        ``span - 2`` after it (the ``headroom`` given to :meth:`build`).  Updating one
+        character instead of building anew keeps a planner that moves one walker at
+        a time from costing the whole crowd per walker.
+        """
+        lo, hi = self.offsets[c], self.offsets[c + 1]
+        self.key[lo:hi] = (self.times[lo:hi] - self.base) + c * self.span
 
     @property
     def n_characters(self) -> int:
@@ -114,19 +129,13 @@ class Tracks:
         present : (...) bool
             ``first <= t <= last`` of the character.
         """
-        chars = np.asarray(chars, dtype=np.int64)
-        t = np.asarray(t, dtype=np.float64)
-        chars, t = np.broadcast_arrays(chars, t)
-        start, end = self.offsets[chars], self.offsets[chars + 1] - 1
-        k = np.searchsorted(self.key, self.query_key(chars, t), side="right") - 1
-        k = np.clip(k, start, np.maximum(end - 1, start))
-        k1 = np.minimum(k + 1, end)
-        t0, t1 = self.times[k], self.times[k1]
-        dt = t1 - t0
-        w = np.clip(np.divide(t - t0, dt, out=np.zeros_like(t), where=dt > 0), 0.0, 1.0)
-        # np.take gathers rows an order of magnitude faster than fancy indexing does.
-        p0, p1 = np.take(self.points, k, axis=0), np.take(self.points, k1, axis=0)
-        return p0 + w[..., None] * (p1 - p0), (self.times[start] <= t) & (t <= self.times[end])
+        from . import collision_kernels
+        chars, t = np.broadcast_arrays(np.asarray(chars, dtype=np.int64),
+                                       np.asarray(t, dtype=np.float64))
+        positions, present = collision_kernels.interpolate(
+            self.points, self.times, self.offsets, self.key, self.base, self.span,
+            np.ascontiguousarray(chars).ravel(), np.ascontiguousarray(t).ravel())
+        return positions.reshape(t.shape + (2,)), present.reshape(t.shape)
 
 
 @dataclass(frozen=True)

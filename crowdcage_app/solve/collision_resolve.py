@@ -39,7 +39,8 @@ from typing import Callable
 
 import numpy as np
 
-from .collision_cages import RelaxParams, cage_displacement, local_cages, motion_at
+from .collision_cages import (RelaxParams, cage_displacement, local_cages, max_speed,
+                              motion_at)
 from .collision_delays import delay_options, warped_frames
 from .collision_detect import Collisions, CollisionError, ObstacleField, Tracks, detect_collisions
 from .collision_obstacles import push_out, too_close
@@ -258,6 +259,10 @@ def _yield(tracks: Tracks, found: Collisions, radius: float, params: RelaxParams
         # everywhere take part.
         owner = np.repeat(np.arange(tracks.n_characters), np.diff(tracks.offsets))
         fixed[owner[movable < 1.0]] = True
+    if len(found) > params.zipper.crowded * np.count_nonzero(~fixed):
+        # Too dense however many are in conflict (see zipper's `before`): finding
+        # out who is costs more than the plans would have.
+        return None
     neighbours = near_pairs(tracks, radius, params.zipper, active)
     walkers = np.flatnonzero(np.isfinite(neighbours.z0) & ~fixed)
     plan = zipper(tracks, radius, walkers, neighbours, params.zipper, obstacles, active, on_plan,
@@ -322,6 +327,7 @@ def _handle(tracks: Tracks, events: Collisions, radius: float, strategy: str,
     """
     record = Handled.undecided(events)
     batch = batches(events, params.ramp[1])
+    speed = max_speed(tracks)
     for b in range(batch.max() + 1):
         index = np.flatnonzero(batch == b)
         pa, _ = tracks.at(events.a[index], events.t_min[index])
@@ -331,20 +337,24 @@ def _handle(tracks: Tracks, events: Collisions, radius: float, strategy: str,
         if len(index) == 0:
             continue
         sub = events.take(index)
-        tracks = _handle_batch(tracks, sub, index, record, radius, strategy, attempts, params,
-                               obstacles, movable, reference, walk)
+        tracks, speed = _handle_batch(tracks, sub, index, record, radius, strategy, attempts,
+                                      params, obstacles, movable, reference, walk, speed)
     return tracks, record
 
 
 def _handle_batch(tracks: Tracks, events: Collisions, index: np.ndarray, record: Handled,
                   radius: float, strategy: str, attempts: dict[tuple[int, int], int],
                   params: RelaxParams, obstacles: ObstacleField | None,
-                  movable: np.ndarray | None, reference: Tracks, walk: Tracks) -> Tracks:
-    """Handle one batch: fill ``record`` at ``index``, move points in place, warp times."""
+                  movable: np.ndarray | None, reference: Tracks, walk: Tracks, speed: float
+                  ) -> tuple[Tracks, float]:
+    """Handle one batch: fill ``record`` at ``index``, move points in place, warp times.
+
+    ``speed`` bounds the tracks' :func:`~.collision_cages.max_speed`; returned with
+    the tracks, updated for what moved."""
     n_events = len(events)
     keys = list(zip(events.a.tolist(), events.b.tolist()))
     tries = np.array([attempts.get(key, 0) for key in keys], dtype=np.int64)
-    plan = local_cages(tracks, events, radius, tries, params, obstacles)
+    plan = local_cages(tracks, events, radius, tries, params, obstacles, speed)
     group = plan.members.reshape(-1, 2)
     spatial_cost = group.sum(axis=1) * (radius - events.d_min) / 2.0
     record.spatial_cost[index] = spatial_cost
@@ -384,9 +394,11 @@ def _handle_batch(tracks: Tracks, events: Collisions, index: np.ndarray, record:
     if len(spatial):
         chosen = np.isin(plan.cage // 2, spatial)
         moved = dataclasses.replace(plan, char=plan.char[chosen], cage=plan.cage[chosen])
-        shift, rect = cage_displacement(tracks, moved, movable, obstacles, walk,
-                                        params.progress, params.stand_speed)
-        tracks.points[...] += shift
+        rows, shift, rect = cage_displacement(tracks, moved, movable, obstacles, walk,
+                                              params.progress, params.stand_speed)
+        tracks.points[rows] += shift
+        # Steps that slowed down leave the old bound valid.
+        speed = max(speed, max_speed(tracks, rows))
         record.rectangles.reshape(-1, 4, 2)[2 * index[spatial, None] + np.array([0, 1])] = \
             rect.reshape(-1, 2, 4, 2)
         for e in spatial:
@@ -395,4 +407,5 @@ def _handle_batch(tracks: Tracks, events: Collisions, index: np.ndarray, record:
     if warps is not None and len(warps[0]):
         tracks.times[warps[0]] = warps[1]
         tracks = Tracks.build(tracks.points, tracks.times, tracks.offsets)
-    return tracks
+        speed = max_speed(tracks)
+    return tracks, speed

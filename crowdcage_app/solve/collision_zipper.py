@@ -44,6 +44,7 @@ Path-velocity decomposition (Kant and Zucker 1986)
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Callable
 
@@ -51,8 +52,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.spatial import cKDTree
 
-from .collision_detect import (ObstacleField, Tracks, detect_collisions, expand_ranges,
-                               point_segment_distance)
+from .collision_detect import ObstacleField, Tracks, detect_collisions, expand_ranges
 
 
 @dataclass(frozen=True)
@@ -178,13 +178,19 @@ def near_pairs(tracks: Tracks, radius: float, params: ZipperParams,
     n = tracks.n_characters
     normal = frame_normals(tracks, params.heading)[index]
     reach = radius * (1.0 + params.margin) + params.max_offset + params.zone
-    i, j = cKDTree(tracks.points[index]).query_pairs(reach, output_type="ndarray").T
     tau = tracks.times[index]
-    keep = (owner[i] != owner[j]) & (np.abs(tau[i] - tau[j]) <= 2.0 * params.max_wait + params.sample)
-    i, j = i[keep], j[keep]
-    c, d = np.r_[owner[i], owner[j]], np.r_[owner[j], owner[i]]
+    apart = 2.0 * params.max_wait + params.sample
+    # Time as a third axis scaled so that `apart` seconds count as `reach` metres: the
+    # ball of radius sqrt(2) reach holds every pair near in space and in time, and not
+    # the pairs that pass the same place minutes apart (most of them in a long scene).
+    where = np.c_[tracks.points[index], tau * (reach / apart)]
+    i, j = cKDTree(where).query_pairs(np.sqrt(2.0) * reach * (1.0 + 1e-9),
+                                      output_type="ndarray").T
     gap = tracks.points[index[i]] - tracks.points[index[j]]
     distance = np.hypot(gap[:, 0], gap[:, 1])
+    keep = (owner[i] != owner[j]) & (np.abs(tau[i] - tau[j]) <= apart) & (distance <= reach)
+    i, j, distance = i[keep], j[keep], distance[keep]
+    c, d = np.r_[owner[i], owner[j]], np.r_[owner[j], owner[i]]
     keep_out = radius * (1.0 + params.margin)
     across = np.einsum("ij,ij->i", normal[i], normal[j]) < np.cos(np.radians(params.parallel_deg))
     # Conflicts: paths crossing (or meeting head on) near each other, or walkers
@@ -227,45 +233,19 @@ def frame_normals(tracks: Tracks, window: float) -> np.ndarray:
 
 def _shortfall(mine: np.ndarray, theirs: np.ndarray, count: np.ndarray, keep: float,
                pieces: int = 4, bend: float = 0.2) -> np.ndarray:
-    """Clearance missed below ``keep`` at every step and level, summed over the others.
+    """:func:`.collision_kernels.shortfall`: clearance missed below ``keep``, ``(T, V)`` metres.
 
-    Parameters
-    ----------
-    mine : (T, V, 2) float64
-        Where the planning character would be at each step, at each level (the levels
-        trace a curve: along its path for lags, across it for lanes).
-    theirs : (T, M, 2) float64
-    count : (T, M) bool
-        The others that count at each step.
-    keep : float
-    pieces, bend : int, float
-        Only others within ``keep + bend`` of a ``pieces``-segment polyline through the
-        levels are measured (the curve bends less than ``bend`` from it).
-
-    Returns
-    -------
-    (T, V) float64
-        Metres.
+    ``mine (T, V, 2)`` are the planning character's places at each step and level,
+    ``theirs (T, M, 2)`` the others', ``count (T, M)`` which of them count.
     """
-    steps, levels = mine.shape[:2]
-    out = np.zeros((steps, levels))
     if theirs.shape[1] == 0:
-        return out
-    reach = keep + bend
-    # The box around each step's levels first, then the polyline through them.
-    lo, hi = mine.min(axis=1) - reach, mine.max(axis=1) + reach
-    t, m = np.nonzero(count & (theirs >= lo[:, None]).all(axis=2) & (theirs <= hi[:, None]).all(axis=2))
-    knots = mine[t][:, np.linspace(0, levels - 1, pieces + 1).round().astype(np.int64)]
-    near = point_segment_distance(theirs[t, m][:, None, :], knots[:, :-1], knots[:, 1:]).min(axis=1) < reach
-    t, m = t[near], m[near]
-    if len(t) == 0:
-        return out
-    gap = mine[t] - theirs[t, m][:, None, :]
-    # ``t`` is ascending (np.nonzero is row-major): one sum per run of equal steps.
-    runs = np.flatnonzero(np.r_[True, t[1:] != t[:-1]])
-    out[t[runs]] = np.add.reduceat(np.maximum(0.0, keep - np.hypot(gap[..., 0], gap[..., 1])),
-                                   runs, axis=0)
-    return out
+        return np.zeros(mine.shape[:2])
+    # numba takes half a second to import: only planning walkers needs it.
+    from . import collision_kernels
+    return collision_kernels.shortfall(np.ascontiguousarray(mine, dtype=np.float64),
+                                    np.ascontiguousarray(theirs, dtype=np.float64),
+                                    np.ascontiguousarray(count, dtype=np.bool_),
+                                    float(keep), int(pieces), float(bend))
 
 
 def _smoothed(values: np.ndarray, width: int) -> np.ndarray:
@@ -277,62 +257,33 @@ def _smoothed(values: np.ndarray, width: int) -> np.ndarray:
 
 
 def best_path(cost: np.ndarray, moves: np.ndarray, change: float, start: int,
-               final: np.ndarray, allowed: np.ndarray | None = None) -> np.ndarray:
+              final: np.ndarray, allowed: np.ndarray | None = None) -> np.ndarray:
     """Least-cost walk over levels, one move per step, moves changing one level at a time.
+
+    :func:`.collision_kernels.best_path`, with every move allowed when ``allowed (T, m)``
+    is not given.
 
     Parameters
     ----------
     cost : (T, V) float64
-        Cost of being at each level at each step (step 0 is the start).
     moves : (m,) int64
-        Level changes per step, in order (a move may only follow itself or a neighbour
-        in this list).
     change : float
-        Cost per position in ``moves`` changed between consecutive steps.
     start : int
-        Level at step 0 (with the middle move, ``moves`` is centred on 0).
     final : (V,) float64
-        Cost of ending at each level.
     allowed : (T, m) bool, optional
-        Which moves may be made into each step (default all).
 
     Returns
     -------
     (T,) int64
         Level at each step.
     """
-    steps, levels = cost.shape
-    m = len(moves)
-    total = np.full(m * levels + 1, np.inf)       # flat (move, level), then an inf slot
-    total[int(np.flatnonzero(moves == 0)[0]) * levels + start] = 0.0
-    # State (j, v) may come from move j - 1, j or j + 1 at level v - moves[j].
-    prev = np.arange(m)[None, :] + np.array([-1, 0, 1])[:, None]                     # (3, m)
-    level = np.arange(levels)[None, None, :] - moves[None, :, None]                   # (1, m, V)
-    ok = (prev[:, :, None] >= 0) & (prev[:, :, None] < m) & (level >= 0) & (level < levels)
-    source = np.where(ok, prev[:, :, None] * levels + level, m * levels)              # (3, m, V)
-    penalty = change * np.abs(prev - np.arange(m)[None, :])[:, :, None]
-    back = np.zeros((steps, m, levels), dtype=np.int8)
-    for k in range(1, steps):
-        options = total[source] + penalty
-        # The least of three, elementwise (a reduction over so short an axis is slower).
-        best, pick = options[0], np.zeros((m, levels), dtype=np.int8)
-        for q in (1, 2):
-            better = options[q] < best
-            best = np.where(better, options[q], best)
-            pick[better] = q
-        back[k] = pick
-        best = best + cost[k][None, :]
-        if allowed is not None:
-            best[~allowed[k]] = np.inf
-        total[:-1] = best.ravel()
-    total = total[:-1].reshape(m, levels)
-    j, level = np.unravel_index(np.argmin(total + final[None, :]), total.shape)
-    out = np.empty(steps, dtype=np.int64)
-    for k in range(steps - 1, 0, -1):
-        out[k] = level
-        level, j = level - moves[j], j - 1 + back[k, j, level]
-    out[0] = level
-    return out
+    from . import collision_kernels
+    cost = np.ascontiguousarray(cost, dtype=np.float64)
+    moves = np.ascontiguousarray(moves, dtype=np.int64)
+    allowed = (np.ones((len(cost), len(moves)), dtype=np.bool_) if allowed is None
+               else np.ascontiguousarray(allowed, dtype=np.bool_))
+    return collision_kernels.best_path(cost, moves, float(change), int(start),
+                                    np.ascontiguousarray(final, dtype=np.float64), allowed)
 
 
 def zipper(tracks: Tracks, radius: float, walkers: np.ndarray, neighbours: Neighbours,
@@ -414,6 +365,10 @@ class _Planner:
         self.normals = Tracks.build(frame_normals(tracks, params.heading), tracks.times,
                                     tracks.offsets)
         self.points, self.times = tracks.points.copy(), tracks.times.copy()
+        # The plans so far, kept current walker by walker (a plan lags at most
+        # max_wait); their normals share the planned times.
+        self.now = Tracks.build(self.points, self.times, tracks.offsets, headroom=params.max_wait)
+        self.their_way = dataclasses.replace(self.now, points=self.normals.points)
         self.lane = np.zeros(len(self.times))
         # Everyone else keeps the input motion: "planned" from the start.
         self.planned = np.ones(tracks.n_characters, dtype=bool)
@@ -432,7 +387,6 @@ class _Planner:
         tracks, params = self.tracks, self.params
         near = neighbours.of(c)
         near = near[self.planned[near]]
-        now = Tracks.build(self.points, self.times, tracks.offsets)
         t0 = max(float(tracks.first[c]), neighbours.z0[c] - params.lead)
         # Long enough to catch up from the longest wait inside it (the catch-up meets
         # people too).
@@ -444,9 +398,8 @@ class _Planner:
             # it keeps its animation, and the pushing after the plan parts it.
             self.planned[c] = True
             return
-        theirs, present = now.at(near[None, :], clock[:, None])            # (T, M)
-        their_way, _ = Tracks.build(self.normals.points, self.times, tracks.offsets).at(
-            near[None, :], clock[:, None])
+        theirs, present = self.now.at(near[None, :], clock[:, None])       # (T, M)
+        their_way, _ = self.their_way.at(near[None, :], clock[:, None])
         my_way, _ = self.normals.at(np.full(len(clock), c), clock)
         oncoming = np.einsum("tk,tmk->tm", my_way, their_way) < -self.cos_parallel
         others = (theirs, present)
@@ -542,6 +495,7 @@ class _Planner:
         new = own.copy()
         new[inside] = np.interp(own[inside], walked, real)
         self.times[lo:hi] = new
+        self.now.retimed(c)
         side = np.zeros(hi - lo)
         # C2 between the steps (piecewise linear would turn the heading at each step).
         lane = CubicSpline(walked[:len(clock)], offset, extrapolate=False)(own[inside])
