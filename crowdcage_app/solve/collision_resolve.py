@@ -383,7 +383,7 @@ def _handle_batch(tracks: Tracks, events: Collisions, index: np.ndarray, record:
         refused = np.unique(event[~allowed])
         choice[refused] = fallback
         ok = ~np.isin(event, refused)
-        owner = np.repeat(np.arange(tracks.n_characters), np.diff(tracks.offsets))[frames]
+        owner = np.searchsorted(tracks.offsets, frames, side="right") - 1
         keep = np.isin(owner, chars[ok])
         warps = (frames[keep], times[keep])
         temporal = np.setdiff1d(temporal, refused)

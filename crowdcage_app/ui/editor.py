@@ -86,7 +86,7 @@ class Editor(QtCore.QObject):
             self.track.refresh_rows()
         elif what == "times":
             self.track.refresh()
-            self.spatial.refresh_points()
+            self.spatial.refresh_points(times=True)
         elif what == "obstacles":
             self.spatial.refresh_obstacles()
         elif what == "characters":          # added, removed or joined

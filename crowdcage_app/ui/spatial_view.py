@@ -8,11 +8,17 @@ after an edit without re-framing.  A drag in progress is drawn over the scene
 (:meth:`begin_preview`, :meth:`preview_points`); a frame needs new positions only for
 the moved rows the view draws (:attr:`SpatialView.preview_rows`), a few percent of a
 big cage's points, so the solver thread computes just those.
+
+Level of detail follows the zoom: paths are decimated and culled to the view
+(:mod:`.path_layers`), and the character glyphs are culled to the same region and
+thinned where they would crowd (:func:`glyph_subset`): zoomed out on thousands of
+characters, a glyph for each would cover the paths.  A character's two frames around
+the current time are found once per time (:func:`~crowdcage_app.scene.sampling.frames_at`),
+so a drag frame places ``N`` glyphs without searching ``P`` points.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections.abc import Collection, Mapping
 
@@ -21,23 +27,65 @@ import pyqtgraph as pg
 from PySide6 import QtCore, QtGui, QtWidgets
 
 from ..scene.model import Scene
-from ..scene.sampling import positions_at
+from ..scene.sampling import FramesAt, frames_at
 from . import style
-from .path_layers import PathLayers, lod_stride
+from .path_layers import CULL_MARGIN, PathLayers, lod_stride
 
 OBSTACLE_BRUSH = pg.mkBrush(120, 120, 120, 160)
 OBSTACLE_PEN = pg.mkPen((60, 60, 60), width=1)
 CHARACTER_BRUSH = style.brush(style.CHARACTER_RGB)
 LINK_RGB = (60, 60, 60)
 FADE = 0.7   # how far a faded cage colour is blended towards white
-PREVIEW_COARSER = 2        # a drag preview draws paths this many times coarser
+PREVIEW_COARSER = 2        # a drag preview draws paths at least this many times coarser
+PREVIEW_ROWS = 50_000      # and coarser still until it draws at most about this many rows
+GLYPH_CELL_PX = 20         # glyphs are thinned where a cell of this many pixels would
+GLYPHS_PER_CELL = 2        # hold more than this many on average
 GLYPH_INTERVAL_S = 0.1     # during a preview, glyphs follow at most this often
-GLYPH_WINDOW = 1.5         # a glyph's two frames lie within this many frame intervals of its time
+RECULL_ZOOM = 1.4          # a zoom by more than this culls the paths and glyphs anew
 
 
 def faded_rgb(rgb: tuple[int, int, int]) -> tuple[int, int, int]:
     """``rgb`` blended :data:`FADE` of the way to white: context, not focus."""
     return tuple(int(round(c + (255 - c) * FADE)) for c in rgb)
+
+
+def glyph_subset(pos: np.ndarray, characters: np.ndarray, pixel: tuple[float, float],
+                 keep: np.ndarray) -> np.ndarray:
+    """Which glyphs ``pos (n, 2)`` to draw: at most :data:`GLYPHS_PER_CELL` per cell.
+
+    Cells are :data:`GLYPH_CELL_PX` pixels square.  Where the glyphs would crowd
+    them, every ``k``-th is drawn (``k`` the smallest power of two that leaves at most
+    :data:`GLYPHS_PER_CELL` per cell holding any, on average).
+    Which ones is fixed by the characters' indices, as a low-discrepancy sequence:
+    the same characters stay drawn while the crowd moves and the view pans, and those
+    drawn at ``2k`` are among those drawn at ``k``.
+
+    Parameters
+    ----------
+    pos : (n, 2) float64
+        Glyph positions (data coordinates).
+    characters : (n,) int64
+        The characters they are of.
+    pixel : (2,) float
+        Data size of a pixel, x and y.
+    keep : (n,) bool
+        Glyphs drawn whatever the density (the selected characters).
+
+    Returns
+    -------
+    (n,) bool
+    """
+    n = len(pos)
+    if n == 0:
+        return np.zeros(0, dtype=bool)
+    cells = np.floor(pos / (GLYPH_CELL_PX * np.asarray(pixel, dtype=np.float64))).astype(np.int64)
+    held = len(np.unique(cells[:, 0] * (1 << 32) + cells[:, 1]))
+    k = 1
+    while n > k * GLYPHS_PER_CELL * held:
+        k *= 2
+    # The fractional parts of c * golden ratio: spread over every stretch of characters.
+    rank = np.modf(characters * 0.6180339887498949)[0]
+    return (rank < 1.0 / k) | keep
 
 
 def cage_owner(scene: Scene) -> np.ndarray:
@@ -48,6 +96,13 @@ def cage_owner(scene: Scene) -> np.ndarray:
     return owner
 
 
+def outside_rows(n_points: int, indices: np.ndarray) -> np.ndarray:
+    """``(P - k,) int64`` the rows of ``n_points`` not in ``indices`` (distinct), ascending."""
+    out = np.ones(n_points, dtype=bool)
+    out[indices] = False
+    return np.flatnonzero(out)
+
+
 class _Preview:
     """A drag in progress: the drawn points with some rows moved; the scene is untouched.
 
@@ -56,18 +111,35 @@ class _Preview:
     points : (P, 2) float64
         The scene's points, copied once: a frame writes only the rows it carries.
     indices : (k,) int64
-        The rows the drag moves (a cage's ``point_indices``).
-    stride : int
-        The view's level of detail its curves are grouped at.
+        The rows the drag moves (a cage's ``point_indices``, ascending).
+    outside : (P - k,) int64, optional
+        The other rows (:func:`outside_rows`), for a cage of most of the crowd.
     """
 
-    def __init__(self, points: np.ndarray, indices: np.ndarray, stride: int) -> None:
-        self.indices = indices
-        self.stride = stride
+    def __init__(self, points: np.ndarray, indices: np.ndarray,
+                 outside: np.ndarray | None = None) -> None:
+        self.indices, self.outside = indices, outside
         self.points = points.copy()
-        self.where = np.full(len(points), -1, dtype=np.int64)   # (P,) place in indices, or -1
-        self.where[indices] = np.arange(len(indices))
         self.watched: np.ndarray | None = None    # see SpatialView.preview_rows; None: stale
+
+    def place(self, rows: np.ndarray) -> np.ndarray:
+        """``(q,) int64`` positions in ``indices`` of the ``rows`` among them, in the
+        order of ``rows``.
+
+        ``indices`` ascend, so a row's position is found by a search; with ``outside``
+        it is the row less the rows outside before it, a search in the few left out.
+        """
+        rows = np.asarray(rows, dtype=np.int64)
+        if self.outside is not None:
+            before = np.searchsorted(self.outside, rows)
+            left_out = np.zeros(len(rows), dtype=bool)
+            found = before < len(self.outside)
+            left_out[found] = self.outside[before[found]] == rows[found]
+            return (rows - before)[~left_out]
+        place = np.searchsorted(self.indices, rows)
+        inside = place < len(self.indices)
+        inside[inside] = self.indices[place[inside]] == rows[inside]
+        return place[inside]
 
     def set(self, positions: np.ndarray, values: np.ndarray) -> None:
         """New positions ``values (s, 2)`` of the rows ``indices[positions]``."""
@@ -108,9 +180,12 @@ class SpatialView(pg.PlotWidget):
         self._preview: _Preview | None = None    # a drag drawn over the scene's points
         self._time = 0.0
         self._stride = 1
+        self._grouped = False       # the path layers hold the scene's grouping (refresh)
+        self._region_px = 0.0       # the pixel size the paths' region was culled at
+        self._frames: FramesAt | None = None   # the characters' frames around the time
+        self._outside: tuple = (None, 0, None)    # a cage's index array, P, rows outside it
         self._glyphs_at = 0.0
         self._step_m = 0.0
-        self._glyph_window = 0.0    # seconds around the time that hold the glyphs' frames
         self._colors: Mapping[str, int] = {}
         self._selected_cages: frozenset[str] = frozenset()
         self._selected_characters = np.zeros(0, dtype=np.int64)
@@ -142,6 +217,7 @@ class SpatialView(pg.PlotWidget):
         """Show ``scene`` (the view keeps a reference), rebuild obstacles, frame it all
         (unless not ``fit``: characters added or removed keep the user's framing)."""
         self.scene_data = scene
+        self._grouped = False       # until refresh() regroups, a zoom has nothing to redraw
         self._preview = None
         self._selected_characters = np.zeros(0, dtype=np.int64)
         self.refresh_obstacles()
@@ -149,8 +225,6 @@ class SpatialView(pg.PlotWidget):
         inside[scene.offsets[1:-1] - 1] = False
         steps = np.hypot(*np.diff(scene.points, axis=0)[inside].T) if inside.any() else []
         self._step_m = float(np.median(steps)) if len(steps) else 0.0
-        intervals = np.diff(scene.times)[inside]
-        self._glyph_window = GLYPH_WINDOW * float(intervals.max()) if len(intervals) else 0.0
         if fit:
             self.fit()
         self._stride = self._wanted_stride()
@@ -179,56 +253,82 @@ class SpatialView(pg.PlotWidget):
             rgb = style.cage_rgb(self._colors.get(cage.id, 0))
             focus = not anything or cage.id in self._selected_cages
             pens.append(style.pen(rgb if focus else faded_rgb(rgb), 1.0))
-        selected = np.zeros(scene.n_characters, dtype=bool)
-        selected[self._selected_characters[self._selected_characters < scene.n_characters]] = True
+        selected = self._selected_mask()
         preview = self._preview
+        self._region_px = self._pixel()[0]
         self.layers.rebuild(self.drawn_points, scene.offsets, cage_owner(scene), self._stride,
                             pens, selected, style.selection_pen(2.0),
-                            PREVIEW_COARSER if preview is not None else 1)
+                            self.layers.coarser if preview is not None else 1, self._region())
+        self._grouped = True
         if preview is not None:
-            preview.stride, preview.watched = self._stride, None
+            preview.watched = None
         self._draw_links()
+        self._frames = None       # the times may have changed with the characters
         self.set_time(self._time)
 
-    def refresh_points(self) -> None:
-        """Redraw after the scene's points moved (same cages); ends a preview."""
+    def _selected_mask(self) -> np.ndarray:
+        """``(N,) bool``: the selected characters."""
+        n = self.scene_data.n_characters
+        selected = np.zeros(n, dtype=bool)
+        selected[self._selected_characters[self._selected_characters < n]] = True
+        return selected
+
+    def refresh_points(self, times: bool = False) -> None:
+        """Redraw after the scene's points (or ``times``) moved, same cages; ends a preview."""
         scene = self.scene_data
         if scene is None:
             return
         preview, self._preview = self._preview, None
-        if preview is not None and preview.stride != self._stride:
-            self.refresh()               # zoomed during the drag: regroup at the new detail
-            return
         if preview is not None:
             self.layers.set_coarser(1)   # back to the full detail
         self.layers.set_points(scene.points)
         self._draw_links()
+        if times:
+            self._frames = None
+        self._update_lod()        # the view may have moved during the drag
         self.set_time(self._time)
 
     # -- drag preview ------------------------------------------------------------------
     def begin_preview(self, indices: np.ndarray) -> None:
         """Start drawing a drag of the scene rows ``indices`` (a cage's ``point_indices``).
 
-        While the preview lasts, paths are drawn :data:`PREVIEW_COARSER` times coarser
-        and the glyphs follow every :data:`GLYPH_INTERVAL_S`: a moving picture needs
-        less detail than a still one, and the frame rate is what the animator feels.
-        A zoom keeps the preview's detail until the drag ends.  :meth:`refresh_points`
-        ends it.
+        While the preview lasts, paths are drawn :data:`PREVIEW_COARSER` times coarser,
+        or coarser still to draw at most about :data:`PREVIEW_ROWS` rows, and the
+        glyphs follow every :data:`GLYPH_INTERVAL_S`: a moving picture needs less
+        detail than a still one, and the frame rate is what the animator feels.  A
+        zoom or a pan keeps the preview's detail and culling until the drag ends.
+        :meth:`refresh_points` ends it.
         """
         scene = self.scene_data
         if scene is None:
             return
-        self._preview = _Preview(scene.points, indices, self._stride)
-        self.layers.set_coarser(PREVIEW_COARSER)     # drawn from the first frame on
+        self._preview = _Preview(scene.points, indices, self.outside_of(indices))
+        factor = PREVIEW_COARSER
+        drawn = len(self.layers.rows) * self.layers.coarser      # at the still detail
+        while drawn > factor * PREVIEW_ROWS:
+            factor *= 2
+        self.layers.set_coarser(factor)     # drawn from the first frame on
+
+    def outside_of(self, indices: np.ndarray) -> np.ndarray | None:
+        """The scene's rows not in ``indices`` (ascending, distinct) if they are the fewer,
+        else None; kept for the last ``indices`` array (a drag and its undo keep a
+        cage's)."""
+        n = self.scene_data.n_points
+        if 2 * len(indices) <= n:
+            return None
+        if self._outside[0] is not indices or self._outside[1] != n:
+            self._outside = (indices, n, outside_rows(n, indices))
+        return self._outside[2]
 
     @property
     def preview_rows(self) -> np.ndarray:
         """``(s,) int64`` positions in the previewed ``indices`` that a frame draws.
 
         The moved rows among the drawn ones: the paths' rows at the preview's detail,
-        the ends of the interaction links, and the frames around the current time that
-        the glyphs lie between.  Empty without a preview; made again when the detail
-        or the time changes.  A frame needs the new positions of these rows only.
+        the ends of the interaction links, and each character's two frames around the
+        current time (the glyphs lie between them).  Empty without a preview; made again
+        when the detail or the time changes.  A frame needs the new positions of these
+        rows only.
         """
         preview = self._preview
         if preview is None:
@@ -239,13 +339,12 @@ class SpatialView(pg.PlotWidget):
 
     def _watched_rows(self, preview: _Preview) -> np.ndarray:
         scene, inter = self.scene_data, self.scene_data.spatial
-        # positions_at reads, for each character, the two frames around the time only.
-        wanted = np.abs(scene.times[preview.indices] - self._time) <= self._glyph_window
-        for rows in (self.layers.rows, scene.offsets[inter.a] + inter.i,
-                     scene.offsets[inter.b] + inter.j):
-            place = preview.where[rows]
-            wanted[place[place >= 0]] = True
-        return np.flatnonzero(wanted)
+        frames = self._frames_now()
+        rows = np.sort(np.concatenate([self.layers.rows, scene.offsets[inter.a] + inter.i,
+                                       scene.offsets[inter.b] + inter.j, frames.before,
+                                       frames.after]))
+        place = preview.place(rows)       # ascending: searched in order, repeats adjacent
+        return place[np.r_[True, place[1:] != place[:-1]]] if len(place) else place
 
     def preview_points(self, positions: np.ndarray, values: np.ndarray) -> None:
         """Draw ``values (s, 2)`` at the previewed rows ``indices[positions]``.
@@ -257,7 +356,7 @@ class SpatialView(pg.PlotWidget):
         if preview is None:
             return
         preview.set(positions, values)
-        self.layers.set_points(preview.points)
+        self.layers.move_points(preview.points)
         self._draw_links()
         now = time.perf_counter()
         # Glyphs only from a frame that carries the rows around the current time.
@@ -309,6 +408,8 @@ class SpatialView(pg.PlotWidget):
         During a drag preview, a new time's glyphs wait for the next frame: it carries
         the moved rows they lie between.
         """
+        if float(t) != self._time:
+            self._frames = None
         if self._preview is not None and float(t) != self._time:
             self._preview.watched = None
             self._glyphs_at = 0.0
@@ -317,18 +418,33 @@ class SpatialView(pg.PlotWidget):
         self._time = float(t)
         self._draw_glyphs()
 
+    def _frames_now(self) -> FramesAt:
+        """Each character's frames around the current time (found once per time)."""
+        if self._frames is None:
+            self._frames = frames_at(self.scene_data, self._time)
+        return self._frames
+
     def _draw_glyphs(self) -> None:
+        """The glyphs of the present characters in the paths' region, thinned where
+        they would crowd (:func:`glyph_subset`); the selected ones always."""
         scene = self.scene_data
         if scene is None or scene.n_points == 0:
             self.characters.setData([], [])
             return
-        drawn = scene if self._preview is None else dataclasses.replace(
-            scene, points=self._preview.points)
-        pos, heading, present = positions_at(drawn, self._time)
+        frames = self._frames_now()
+        pos, heading = frames.positions(self.drawn_points)
+        shown = frames.present.copy()
+        region = self.layers.region
+        if region is not None:
+            x, y = pos[:, 0], pos[:, 1]
+            shown &= (x >= region[0]) & (x <= region[2]) & (y >= region[1]) & (y <= region[3])
+        chosen = np.flatnonzero(shown)
+        chosen = chosen[glyph_subset(pos[chosen], chosen, self._pixel(),
+                                     self._selected_mask()[chosen])]
         # pyqtgraph's triangle points up; turn it to the heading.
-        angles = np.degrees(np.arctan2(heading[present, 1], heading[present, 0])) - 90.0
+        angles = np.degrees(np.arctan2(heading[chosen, 1], heading[chosen, 0])) - 90.0
         symbols = [_rotated_triangle(a) for a in np.round(angles / 10.0) * 10.0]
-        self.characters.setData(pos[present, 0], pos[present, 1], symbol=symbols)
+        self.characters.setData(pos[chosen, 0], pos[chosen, 1], symbol=symbols)
 
     # -- range ---------------------------------------------------------------------------
     def fit(self) -> None:
@@ -338,16 +454,40 @@ class SpatialView(pg.PlotWidget):
         x0, y0, x1, y1 = self.scene_data.extent()
         self.setRange(xRange=(x0, x1), yRange=(y0, y1), padding=0.05)
 
+    def _pixel(self) -> tuple[float, float]:
+        """The data size of a pixel, x and y."""
+        return tuple(float(v) for v in self.getViewBox().viewPixelSize())
+
     def _wanted_stride(self) -> int:
-        size = self.getViewBox().viewPixelSize()[0]
+        size = self._pixel()[0]
         return lod_stride(self._step_m, 1.0 / size if size > 0 else 0.0)
 
+    def _region(self) -> tuple[float, float, float, float]:
+        """The view's range widened by :data:`~.path_layers.CULL_MARGIN` on each side."""
+        (x0, x1), (y0, y1) = self.getViewBox().viewRange()
+        dx, dy = CULL_MARGIN * (x1 - x0), CULL_MARGIN * (y1 - y0)
+        return (x0 - dx, y0 - dy, x1 + dx, y1 + dy)
+
     def _update_lod(self, *args) -> None:
-        stride = self._wanted_stride()
-        if stride != self._stride and self.scene_data is not None:
-            self._stride = stride
-            if self._preview is None:    # a preview's frames carry the rows it draws now
-                self.refresh()
+        """Follow a zoom or a pan: the paths' detail and region, and the glyphs.
+
+        The region is culled anew when the view leaves it or the pixel size changed by
+        more than :data:`RECULL_ZOOM` since (the glyphs' thinning follows it).
+        """
+        if not self._grouped or self._preview is not None:
+            return                       # a preview's frames carry the rows it draws now
+        stride, pixel = self._wanted_stride(), self._pixel()[0]
+        (x0, x1), (y0, y1) = self.getViewBox().viewRange()
+        region = self.layers.region
+        inside = region is not None and (region[0] <= x0 and x1 <= region[2]
+                                         and region[1] <= y0 and y1 <= region[3])
+        zoomed = (not 1 / RECULL_ZOOM < pixel / self._region_px < RECULL_ZOOM
+                  if self._region_px > 0 else True)
+        if stride == self._stride and inside and not zoomed:
+            return
+        self._stride, self._region_px = stride, pixel
+        self.layers.set_view(stride, self._region())
+        self._draw_glyphs()
 
 
 class _Glyphs(pg.ScatterPlotItem):

@@ -87,7 +87,8 @@ class TransformGizmo(QtCore.QObject):
             self.ring.setData([], [])
             self.handles.setData([])
             return
-        self.centre = self.editor.session.scene.points[cage.point_indices].mean(axis=0)
+        self.centre = centroid(self.editor.session.scene.points, cage.point_indices,
+                               self.plot.outside_of(cage.point_indices))
         self.radius = RING_SCALE * float(np.hypot(*(cage.current_boundary - self.centre).T).max())
         self._draw(self.centre, 0.0, self.radius)
 
@@ -198,3 +199,20 @@ class TransformGizmo(QtCore.QObject):
             self._ghost = None
             QtWidgets.QApplication.instance().removeEventFilter(self)
         self.mode = None
+
+
+def centroid(points: np.ndarray, indices: np.ndarray, outside: np.ndarray | None
+             ) -> np.ndarray:
+    """``(2,)`` mean of ``points[indices]``, up to rounding (all a handle needs).
+
+    ``outside``: None, or the other rows (``SpatialView.outside_of``) for a cage of
+    most of a crowd: all the points summed less the few it leaves out is one pass over
+    ``points`` instead of a copy of the cage's rows.  Each coordinate is summed on its
+    own: numpy sums an ``(n, 2)`` array along its rows many times slower.
+    """
+    def sums(a: np.ndarray) -> np.ndarray:
+        return np.array([a[:, 0].sum(), a[:, 1].sum()])
+
+    if outside is None:
+        return sums(points[indices]) / len(indices)
+    return (sums(points) - sums(points[outside])) / len(indices)
