@@ -102,10 +102,15 @@ class EnclosedUpdate:
 
     def _fill(self, block: slice, buffer: np.ndarray) -> None:
         """Set up one block: the float32 rows, transposed, and the positions."""
-        rows = self._padding[block, None] * self._mvc[block]
-        self._rows_t[:, block] = rows.T
+        rows_t = self._rows_t[:, block]
+        rows_t[...] = (self._padding[block, None] * self._mvc[block]).T
         self._values_t[:, block] = self._values[block].T
-        self._weight_sums.append(float(np.abs(rows).sum(axis=1).max()))
+        # Summed in float32 down the columns (a sum along each row's m entries is
+        # several times slower), enlarged by the rounding of the entries and of the m
+        # - 1 additions, so that it still bounds the float64 sums.
+        m = len(rows_t)
+        sums = np.abs(rows_t).sum(axis=0).max(initial=0.0)
+        self._weight_sums.append(float(sums) * (1.0 + (m + 2) * 2.0 ** -24))
 
     def _run(self, work) -> None:
         """``work(block, buffer)`` for every block of points, on the worker threads.
