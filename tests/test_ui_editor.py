@@ -195,14 +195,11 @@ def drawn_curves(view):
     return view.layers.rows, np.concatenate([np.c_[c.getData()] for c in view.layers.curves])
 
 
-def test_a_drag_preview_draws_the_moved_paths_and_release_all_of_them(window, qtbot):
-    scene = window.scene_data
-    before = scene.points.copy()
-    cage_id = lasso_block(window, qtbot, 20.0, 40.0)
-    key(window, Key.Key_V)
+def drag_top_vertex(window, qtbot, cage_id):
+    """Press the cage's top vertex and move it 70 px up in 7 moves, until the preview
+    of the last move is shown; returns the pixel pressed."""
     view, item = window.spatial, window.editor.layers["spatial"].items[cage_id]
     cage = window.session.cage(cage_id)
-    still, _ = drawn_curves(view)
     start = to_pixel(view, *item.vertices[int(np.argmax(cage.boundary[:, 1]))])
     move(view, start, buttons=QtCore.Qt.MouseButton.NoButton)
     press(view, start)
@@ -212,6 +209,18 @@ def test_a_drag_preview_draws_the_moved_paths_and_release_all_of_them(window, qt
     # is quick enough to answer a move before the next arrives).
     drags = window.drags
     qtbot.waitUntil(lambda: drags._shown_request == drags.last_request > 0, timeout=10_000)
+    return start
+
+
+def test_a_drag_preview_draws_the_moved_paths_and_release_all_of_them(window, qtbot):
+    scene = window.scene_data
+    before = scene.points.copy()
+    cage_id = lasso_block(window, qtbot, 20.0, 40.0)
+    key(window, Key.Key_V)
+    view, item = window.spatial, window.editor.layers["spatial"].items[cage_id]
+    cage = window.session.cage(cage_id)
+    still, _ = drawn_curves(view)
+    start = drag_top_vertex(window, qtbot, cage_id)
     # The paths drawn are the cage's map of the boundary on screen (eq. 3 with the
     # padding blend), every other frame of the still picture; the scene is untouched.
     boundary = item.vertices[:len(cage.boundary)]

@@ -24,7 +24,8 @@ from crowdcage_app.ui.path_layers import (PIECE, lod_indices, piece_bounds,  # n
 from crowdcage_app.ui.spatial_view import glyph_subset  # noqa: E402
 from crowdcage_app.ui.spatial_view import _Preview, outside_rows  # noqa: E402
 from crowdcage_app.ui.transform_gizmo import centroid  # noqa: E402
-from test_ui_editor import key, lasso_block, settle, show_window, temporal_lasso  # noqa: E402
+from test_ui_editor import (drag_top_vertex, key, lasso_block, settle, show_window,  # noqa: E402
+                            temporal_lasso)
 from test_ui_editor import messages, window  # noqa: E402,F401 - fixtures
 from test_ui_widgets import move, press, release, to_pixel  # noqa: E402
 
@@ -240,13 +241,7 @@ def test_a_big_preview_draws_a_bounded_number_of_rows_and_its_glyphs_follow(wind
     cage = window.session.cage(cage_id)
     still = len(view.layers.rows)
     monkeypatch.setattr(spatial_view, "PREVIEW_ROWS", still // 16 + 1)
-    start = to_pixel(view, *item.vertices[int(np.argmax(cage.boundary[:, 1]))])
-    move(view, start, buttons=QtCore.Qt.MouseButton.NoButton)
-    press(view, start)
-    for k in range(1, 8):
-        move(view, start + QtCore.QPointF(0, -10 * k))
-    drags = window.drags
-    qtbot.waitUntil(lambda: drags._shown_request == drags.last_request > 0, timeout=10_000)
+    start = drag_top_vertex(window, qtbot, cage_id)
     # Sixteen times coarser than the still picture (run ends aside), not twice.
     assert view.layers.coarser == 16 and len(view.layers.rows) < 2 * still // 16
     # The glyphs are where the characters are on the previewed paths (the preview
