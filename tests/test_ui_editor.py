@@ -516,15 +516,11 @@ def test_command_line_script_and_screenshot(tmp_path, capsys):
     assert err.startswith("crowdcage: error: op 1 (crop):") and "c9" in err and "\n" not in err
 
 
-def test_dragging_a_temporal_handle_moves_times_forward_only(window, qtbot):
-    scene, track = window.scene_data, window.track
-    temporal_lasso(window, qtbot)
-    key(window, Key.Key_V)
-    before = scene.times.copy()
-    cage_id = scene.cages[0].id
-    item = window.editor.layers["temporal"].items[cage_id]
-    m = len(item.cage.boundary)
-    right = int(np.argmax(item.vertices[:m, 0]))
+def drag_latest_vertex_later(window, qtbot):
+    """Drag the first temporal cage's latest vertex 80 px later in 8 moves, release."""
+    track = window.track
+    item = window.editor.layers["temporal"].items[window.scene_data.cages[0].id]
+    right = int(np.argmax(item.vertices[:len(item.cage.boundary), 0]))
     start = to_pixel(track, *item.vertices[right])
     move(track, start, buttons=QtCore.Qt.MouseButton.NoButton)
     press(track, start)
@@ -532,6 +528,14 @@ def test_dragging_a_temporal_handle_moves_times_forward_only(window, qtbot):
         move(track, start + QtCore.QPointF(10 * k, 0))
     release(track, start + QtCore.QPointF(80, 0))
     settle(window, qtbot)
+
+
+def test_dragging_a_temporal_handle_moves_times_forward_only(window, qtbot):
+    scene = window.scene_data
+    temporal_lasso(window, qtbot)
+    key(window, Key.Key_V)
+    before = scene.times.copy()
+    drag_latest_vertex_later(window, qtbot)
     assert window.session.history.labels() == ["lasso", "drag"]
     changed = np.flatnonzero(scene.times != before)
     assert len(changed) and np.isin(changed, scene.cages[0].point_indices).all()

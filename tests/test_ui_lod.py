@@ -24,8 +24,8 @@ from crowdcage_app.ui.path_layers import (PIECE, lod_indices, piece_bounds,  # n
 from crowdcage_app.ui.spatial_view import glyph_subset  # noqa: E402
 from crowdcage_app.ui.spatial_view import _Preview, outside_rows  # noqa: E402
 from crowdcage_app.ui.transform_gizmo import centroid  # noqa: E402
-from test_ui_editor import (drag_top_vertex, key, lasso_block, settle, show_window,  # noqa: E402
-                            temporal_lasso)
+from test_ui_editor import (drag_latest_vertex_later, drag_top_vertex, key,  # noqa: E402
+                            lasso_block, settle, show_window, temporal_lasso)
 from test_ui_editor import messages, window  # noqa: E402,F401 - fixtures
 from test_ui_widgets import move, press, release, to_pixel  # noqa: E402
 
@@ -262,20 +262,12 @@ def test_a_big_preview_draws_a_bounded_number_of_rows_and_its_glyphs_follow(wind
 
 
 def test_after_a_temporal_drag_the_glyphs_are_where_the_new_times_put_them(window, qtbot):
-    scene, track = window.scene_data, window.track
+    scene = window.scene_data
     temporal_lasso(window, qtbot)
     key(window, QtCore.Qt.Key.Key_V)
     window.track.cursor.setValue(9.0)             # inside the cage's 5-12 s
     before = positions_at(scene, window.current_time)[0]
-    item = window.editor.layers["temporal"].items[scene.cages[0].id]
-    right = int(np.argmax(item.vertices[:len(item.cage.boundary), 0]))
-    start = to_pixel(track, *item.vertices[right])
-    move(track, start, buttons=QtCore.Qt.MouseButton.NoButton)
-    press(track, start)
-    for k in range(1, 9):
-        move(track, start + QtCore.QPointF(10 * k, 0))
-    release(track, start + QtCore.QPointF(80, 0))
-    settle(window, qtbot)
+    drag_latest_vertex_later(window, qtbot)
     pos, _, present = positions_at(scene, window.current_time)
     x, y = window.spatial.characters.getData()
     assert np.abs(pos - before).max() > 0.1           # the times moved under the cursor
