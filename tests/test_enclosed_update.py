@@ -8,7 +8,7 @@ from threadpoolctl import threadpool_info
 
 import crowdcage_app.solve.enclosed_update as enclosed_update
 from crowdcage_app.edit.session import EditSession
-from crowdcage_app.solve.enclosed_update import EnclosedUpdate
+from crowdcage_app.solve.enclosed_update import EnclosedUpdate, EnclosedWeights
 
 
 def exact(gesture, boundary):
@@ -75,13 +75,45 @@ def test_every_block_size_and_split(k, monkeypatch):
     mvc = rng.random((k, m))
     mvc /= mvc.sum(axis=1, keepdims=True) if k else 1.0
     padding, values, boundary = rng.random(k), rng.standard_normal((k, 2)), rng.random((m, 2))
-    update = EnclosedUpdate(mvc, padding, values, boundary)
+    update = EnclosedUpdate(EnclosedWeights(mvc, padding), values, boundary)
     target = boundary + rng.standard_normal((m, 2))
     want = values + padding[:, None] * (mvc @ (target - boundary))
     np.testing.assert_allclose(update(target), want, rtol=0,
                                atol=update.relative_error * np.abs(target - boundary).max())
     with pytest.raises(ValueError, match="boundary: expected shape"):
         update(target[:-1])
+    # The bound's weight sums, summed in float32, still bound the float64 ones.
+    assert update.weights.weight_sum >= np.abs(padding[:, None] * mvc).sum(axis=1).max(initial=0)
+
+
+def test_a_second_drag_of_a_cage_uses_its_weights_again_and_lands_the_same(zara):
+    x0, y0, x1, y1 = zara.extent()
+    xm = (x0 + x1) / 2
+    left, right = [[x0, y0], [xm, y0], [xm, y1], [x0, y1]], [[xm, y0], [x1, y0], [x1, y1], [xm, y1]]
+    session, fresh = EditSession(zara.copy()), EditSession(zara.copy())
+    first, second = session.lasso(left, margin=0.5), session.lasso(right, margin=0.5)
+    fresh.lasso(left, margin=0.5), fresh.lasso(right, margin=0.5)
+    shared = np.intersect1d(session.cage(first).point_indices, session.cage(second).point_indices)
+    assert len(shared) == 0
+
+    def drag(session, cage_id, dy):
+        """Drag + release vertex 0 by ``dy``; the weights the drag's update used."""
+        if session is fresh:
+            session._enclosed_weights = None          # every drag makes its own
+        boundary = session.cage(cage_id).current_boundary
+        session.drag(cage_id, [{"vertex": 0, "to": [boundary[0, 0], boundary[0, 1] + dy]}])
+        weights = session._gesture.enclosed.weights
+        session.release(cage_id)
+        return weights
+
+    weights = drag(session, first, 1.0)
+    assert drag(session, first, -0.5) is weights          # made once for both drags
+    assert drag(session, second, 1.0) is not weights      # another cage: its own
+    assert drag(session, first, 0.5) is not weights       # ... and the first's anew
+    for cage_id, dy in ((first, 1.0), (first, -0.5), (second, 1.0), (first, 0.5)):
+        drag(fresh, cage_id, dy)
+    assert np.array_equal(session.scene.points, fresh.scene.points)
+    assert not np.array_equal(session.scene.points, zara.points)
 
 
 def test_blas_runs_on_one_thread_in_every_thread():

@@ -30,6 +30,7 @@ from ..geometry.mvc import mean_value_coordinates
 from ..geometry.tracks import track_locations, track_order
 from ..scene.model import Cage, Scene
 from ..solve.cage_terms import carried_points
+from ..solve.enclosed_update import EnclosedWeights
 from .commands import (AttachClip, MoveCagePoints, ReplaceCages, ReplacePaths,
                        ReplaceTrackRows)
 from .history import Command, History
@@ -101,6 +102,9 @@ class EditSession:
         self.history = History(scene, self.params.history_steps,
                                int(self.params.history_mb * 2**20))
         self._gesture: Gesture | None = None
+        #: The float32 weights of the last spatial cage dragged (half the bytes of its
+        #: coordinates), for the next drag of the same cage.
+        self._enclosed_weights: EnclosedWeights | None = None
         #: What the ``copy`` op copied: ``(characters, centroid)``, a scene of the
         #: enclosed parts of the paths and the (2,) point a paste turns them about.
         self.clipboard: tuple[Scene, np.ndarray] | None = None
@@ -390,9 +394,15 @@ class EditSession:
         pinned = [Handle.parse(p, dragged=False) for p in pins]
         model = check_model(self.params.drag_model if model is None else model)
         if cage.space == "spatial":
+            # Another cage's weights go before this gesture makes its own, lest both
+            # be held at once.
+            kept = self._enclosed_weights
+            if kept is not None and not kept.for_arrays(cage.mvc, cage.padding):
+                kept = self._enclosed_weights = None
             gesture: Gesture = SpatialGesture(self.scene, cage, dragged, pinned, self.params.weights,
                                               self.params.edge_ratio, self.params.max_amplification,
-                                              model)
+                                              model, kept)
+            self._enclosed_weights = gesture.enclosed.weights
         else:
             gesture = TemporalGesture(self.scene, cage, dragged, pinned, self.params.weights,
                                       self.params.interval_ratio, model)

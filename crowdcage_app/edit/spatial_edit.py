@@ -43,7 +43,7 @@ from ..solve.arap import CageSolver, SolveError, reduced_basis
 from ..solve.cage_terms import (AffinePoints, cut_interactions, interaction_terms,
                                 relative_constraint_pins, rigid_interactions,
                                 touching_interactions)
-from ..solve.enclosed_update import EnclosedUpdate
+from ..solve.enclosed_update import EnclosedUpdate, EnclosedWeights
 from ..solve.local_controls import LocalControls
 from ..solve.snapback import SnapbackError, polygon_edges, snapback
 from .frame_bounds import MAX_AMPLIFICATION, FrameBounds
@@ -90,6 +90,9 @@ class SpatialGesture:
         about a pin farther than 1.5 times the handle's distance from it.
     model : str
         One of :data:`~crowdcage_app.edit.handles.DRAG_MODELS`.
+    enclosed_weights : EnclosedWeights, optional
+        An earlier gesture's (``enclosed.weights``): used when they are this
+        gesture's, made anew otherwise.
 
     Attributes
     ----------
@@ -114,7 +117,8 @@ class SpatialGesture:
 
     def __init__(self, scene: Scene, cage: Cage, dragged: list[Handle], pinned: list[Handle],
                  weights: dict[str, float], ratio: tuple[float, float] = (0.5, 2.0),
-                 max_amplification: float = MAX_AMPLIFICATION, model: str = "landing") -> None:
+                 max_amplification: float = MAX_AMPLIFICATION, model: str = "landing",
+                 enclosed_weights: EnclosedWeights | None = None) -> None:
         if not dragged and not pinned:
             raise EditError(f"cage {cage.id!r}: a drag needs at least one handle")
         if not (isinstance(max_amplification, (int, float)) and max_amplification >= 1):
@@ -135,8 +139,10 @@ class SpatialGesture:
         landing = self.model == "landing"
         self.controls = self._local_controls(points) if points and held and landing else None
         self._set_up_unknowns()
-        self.enclosed = EnclosedUpdate(self._point_rows(), cage.padding, self.values_now,
-                                       self.now)
+        rows = self._point_rows()
+        if enclosed_weights is None or not enclosed_weights.for_arrays(rows, cage.padding):
+            enclosed_weights = EnclosedWeights(rows, cage.padding)
+        self.enclosed = EnclosedUpdate(enclosed_weights, self.values_now, self.now)
         inter = scene.spatial
         motion, distance = interaction_terms(
             scene.points, scene.offsets, cage.point_indices, self.enclosed, inter.a[use],

@@ -36,16 +36,65 @@ BLOCK = 8192
 BLOCKS_PER_THREAD = 8
 
 
-class EnclosedUpdate:
-    """Enclosed points of one cage as functions of its boundary, for one gesture.
+class EnclosedWeights:
+    """The float32 weights ``gamma * mvc`` of a cage's enclosed points, transposed.
+
+    They depend on the cage alone, not on where its points are now, so one set serves
+    every gesture on the cage: the session keeps the last one (:class:`EnclosedUpdate`
+    takes it), and a second drag of the same cage skips making its one big array.
 
     Parameters
     ----------
     mvc : (k, m) float64
         Mean value coordinates of the enclosed points w.r.t. the rest boundary.  Kept
-        (not copied) for :meth:`take`.
+        (not copied) for :meth:`EnclosedUpdate.take`.
     padding : (k,) float64
         Blend weights ``gamma`` in [0, 1].
+
+    Attributes
+    ----------
+    mvc, padding
+        The arrays given (``for_arrays`` compares them by identity).
+    shape : tuple
+        ``(k, m)``.
+    weight_sum : float
+        At least the largest ``sum_i |gamma w_i|`` of a point (1 in a convex cage, a
+        little more in a concave one).
+    """
+
+    def __init__(self, mvc: np.ndarray, padding: np.ndarray) -> None:
+        k, m = mvc.shape
+        if padding.shape != (k,):
+            raise ValueError(f"expected padding ({k},) for mvc ({k}, {m})")
+        self.mvc, self.padding = mvc, np.asarray(padding, dtype=np.float64)
+        self.shape = (k, m)
+        self.rows_t = np.empty((m, k), dtype=np.float32)
+        sums: list[float] = [0.0]
+
+        def fill(block: slice, buffer: np.ndarray) -> None:
+            rows_t = self.rows_t[:, block]
+            rows_t[...] = (self.padding[block, None] * self.mvc[block]).T
+            # Summed in float32 down the columns (a sum along each row's m entries is
+            # several times slower), enlarged by the rounding of the entries and of
+            # the m - 1 additions, so that it still bounds the float64 sums.
+            sums.append(float(np.abs(rows_t).sum(axis=0).max(initial=0.0))
+                        * (1.0 + (m + 2) * 2.0 ** -24))
+
+        run_blocks(k, fill)
+        self.weight_sum = max(sums)
+
+    def for_arrays(self, mvc: np.ndarray, padding: np.ndarray) -> bool:
+        """Whether these are the weights of exactly these arrays (the same objects)."""
+        return self.mvc is mvc and self.padding is padding
+
+
+class EnclosedUpdate:
+    """Enclosed points of one cage as functions of its boundary, for one gesture.
+
+    Parameters
+    ----------
+    weights : EnclosedWeights
+        Of the cage's ``k`` enclosed points and ``m`` boundary vertices.
     values : (k, 2) float64
         The points now.
     boundary : (m, 2) float64
@@ -58,25 +107,27 @@ class EnclosedUpdate:
     relative_error : float
         Bound on the error of :meth:`__call__` relative to the largest displacement of
         a boundary vertex: float32 rounding of the weights and of the displacement and
-        float32 sums of ``m`` terms, times the largest ``sum_i |gamma w_i|`` of a point
-        (1 in a convex cage, a little more in a concave one).
+        float32 sums of ``m`` terms, times ``weights.weight_sum``.
     """
 
-    def __init__(self, mvc: np.ndarray, padding: np.ndarray, values: np.ndarray,
+    def __init__(self, weights: EnclosedWeights, values: np.ndarray,
                  boundary: np.ndarray) -> None:
-        k, m = mvc.shape
-        if padding.shape != (k,) or values.shape != (k, 2) or boundary.shape != (m, 2):
-            raise ValueError(f"expected padding ({k},), values ({k}, 2) and boundary "
-                             f"({m}, 2) for mvc ({k}, {m})")
-        self._mvc, self._padding = mvc, np.asarray(padding, dtype=np.float64)
+        k, m = weights.shape
+        if values.shape != (k, 2) or boundary.shape != (m, 2):
+            raise ValueError(f"expected values ({k}, 2) and boundary ({m}, 2) for weights "
+                             f"({k}, {m})")
+        self.weights = weights
+        self._mvc, self._padding, self._rows_t = weights.mvc, weights.padding, weights.rows_t
         self._values = np.asarray(values, dtype=np.float64)
         self.boundary = np.array(boundary, dtype=np.float64)
         self.shape = (k, m)
-        self._rows_t = np.empty((m, k), dtype=np.float32)
         self._values_t = np.empty((2, k))
-        self._weight_sums: list[float] = [0.0]
-        self._run(self._fill)
-        self.relative_error = (m + 2) * 2.0 ** -24 * max(self._weight_sums)
+
+        def fill(block: slice, buffer: np.ndarray) -> None:
+            self._values_t[:, block] = self._values[block].T
+
+        run_blocks(k, fill)
+        self.relative_error = (m + 2) * 2.0 ** -24 * weights.weight_sum
 
     def __call__(self, boundary: np.ndarray) -> np.ndarray:
         """Positions ``(k, 2)`` (float64, a transposed view) for a boundary ``(m, 2)``."""
@@ -92,7 +143,7 @@ class EnclosedUpdate:
             np.matmul(shift, self._rows_t[:, block], out=part)
             np.add(self._values_t[:, block], part, out=out[:, block])
 
-        self._run(update)
+        run_blocks(self.shape[0], update)
         return out.T
 
     def take(self, index: np.ndarray) -> AffinePoints:
@@ -100,37 +151,25 @@ class EnclosedUpdate:
         rows = self._padding[index, None] * self._mvc[index]
         return AffinePoints(rows, self._values[index] - rows @ self.boundary)
 
-    def _fill(self, block: slice, buffer: np.ndarray) -> None:
-        """Set up one block: the float32 rows, transposed, and the positions."""
-        rows_t = self._rows_t[:, block]
-        rows_t[...] = (self._padding[block, None] * self._mvc[block]).T
-        self._values_t[:, block] = self._values[block].T
-        # Summed in float32 down the columns (a sum along each row's m entries is
-        # several times slower), enlarged by the rounding of the entries and of the m
-        # - 1 additions, so that it still bounds the float64 sums.
-        m = len(rows_t)
-        sums = np.abs(rows_t).sum(axis=0).max(initial=0.0)
-        self._weight_sums.append(float(sums) * (1.0 + (m + 2) * 2.0 ** -24))
 
-    def _run(self, work) -> None:
-        """``work(block, buffer)`` for every block of points, on the worker threads.
+def run_blocks(k: int, work) -> None:
+    """``work(block, buffer)`` for every block of ``k`` points, on the worker threads.
 
-        Each thread takes a contiguous range of blocks (memory it streams through in
-        order) and a ``(2, BLOCK)`` float32 buffer of its own.
-        """
-        k = self.shape[0]
-        starts = list(range(0, k, BLOCK))
-        parts = max(1, min(usable_cpus(), len(starts) // BLOCKS_PER_THREAD))
+    Each thread takes a contiguous range of blocks (memory it streams through in
+    order) and a ``(2, BLOCK)`` float32 buffer of its own.
+    """
+    starts = list(range(0, k, BLOCK))
+    parts = max(1, min(usable_cpus(), len(starts) // BLOCKS_PER_THREAD))
 
-        def run(first: int, last: int) -> None:
-            buffer = np.empty((2, BLOCK), dtype=np.float32)
-            for start in starts[first:last]:
-                work(slice(start, min(start + BLOCK, k)), buffer)
+    def run(first: int, last: int) -> None:
+        buffer = np.empty((2, BLOCK), dtype=np.float32)
+        for start in starts[first:last]:
+            work(slice(start, min(start + BLOCK, k)), buffer)
 
-        bounds = np.linspace(0, len(starts), parts + 1).astype(int)
-        if parts == 1:
-            run(0, len(starts))
-            return
-        futures = [worker_pool().submit(run, a, b) for a, b in zip(bounds[:-1], bounds[1:])]
-        for future in futures:
-            future.result()
+    bounds = np.linspace(0, len(starts), parts + 1).astype(int)
+    if parts == 1:
+        run(0, len(starts))
+        return
+    futures = [worker_pool().submit(run, a, b) for a, b in zip(bounds[:-1], bounds[1:])]
+    for future in futures:
+        future.result()

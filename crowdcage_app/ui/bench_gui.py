@@ -68,8 +68,10 @@ def run_gui_bench(repeat: int = 3, moves: int = MOVES, row: str = "d") -> dict:
         ``scene``, ``points``, ``cage_vertices``, ``repeat``, ``moves``, and the medians
         over the drags of ``latency_ms``, ``latency_p90_ms``, ``live_latency_ms``,
         ``live_latency_p90_ms`` (NaN when no move was sent after the set-up), ``fps``,
-        ``release_ms``, plus the worst ``ui_blocked_ms`` and the first drag's
-        ``begin_ms`` (press to the first preview, the gesture's set-up), then
+        ``release_ms``, plus the worst ``ui_blocked_ms``, the first drag's
+        ``begin_ms`` (press to the first preview, the gesture's set-up) and the
+        later drags' ``begin_again_ms`` (the cage's weights made already; NaN for one
+        drag), then
         ``pan_fps``, ``zoom_fps``, ``zoom_worst_ms`` (:func:`_pan_and_zoom`, once) and
         ``targets`` (:func:`gui_targets`).
     """
@@ -112,7 +114,9 @@ def run_gui_bench(repeat: int = 3, moves: int = MOVES, row: str = "d") -> dict:
               for key in ("latency_ms", "latency_p90_ms", "live_latency_ms",
                           "live_latency_p90_ms", "fps", "release_ms")},
            "ui_blocked_ms": max(r["ui_blocked_ms"] for r in runs),
-           "begin_ms": runs[0]["begin_ms"], **view}
+           "begin_ms": runs[0]["begin_ms"],
+           "begin_again_ms": _median(r["begin_ms"] for r in runs[1:]) if repeat > 1
+           else float("nan"), **view}
     out["targets"] = gui_targets(out)
     return out
 
