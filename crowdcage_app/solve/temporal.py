@@ -60,7 +60,7 @@ A QP with new rows is solved by the interior-point Clarabel, whose answer, prima
 and dual, warm-starts OSQP for later calls with the same rows, where only ``q``
 changes.  ADMM is slow on degenerate optima, and a time floor active along a stretch
 of frames is one (consecutive pairs give nearly parallel rows), so when OSQP reaches
-``max_iter`` Clarabel solves that QP too.  Only when both fail does snapback raise
+``max_iter`` Clarabel solves that QP too (:mod:`.warm_qp`).  Only when both fail does snapback raise
 :class:`~crowdcage_app.solve.snapback.SnapbackError`, as the spatial one does; the
 caller keeps the times before the drag.
 
@@ -73,17 +73,15 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-import clarabel
 import numpy as np
-import osqp
 import scipy.linalg
 import scipy.sparse as sp
 
 from .smooth_constraints import SmoothConstraints
 from .snapback import SnapbackError
 from .temporal_rows import TrackPoints, interval_ratios, time_rows
+from .warm_qp import WarmQP
 
-_SOLVED = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
 #: A rate this far below its floor counts as on it: the pairs' block bounds, which
 #: certify most pairs without evaluating them, are exact only to rounding, so a frame
 #: they passed could be found 1e-16 below by an exact evaluation later.
@@ -331,10 +329,7 @@ class TemporalProblem:
         self._in_working = np.zeros(len(self.pairs), dtype=bool)
         self._in_working[self.working] = True
         self._margins = np.zeros(len(self.pairs))      # above the floor, in the QP
-        self._max_iter = int(max_iter)
-        self._solver: osqp.OSQP | None = None
-        self._solver_rows = -1
-        self._warm: tuple[np.ndarray, np.ndarray] | None = None  # Clarabel's x, y
+        self._qp = WarmQP(max_iter)
         self._energy = self._snap          # whose quadratic form the OSQP problem has
 
     # -- drag (eq. 10) --------------------------------------------------------------
@@ -427,11 +422,13 @@ class TemporalProblem:
             raise ValueError(f"energy: 'snap' or 'drag', got {energy!r}")
         equations = self._snap if energy == "snap" else self._drag
         if equations is not self._energy:
-            self._energy, self._solver_rows = equations, -1
+            self._energy = equations
+            self._qp.forget()
         f = self._targets(targets)
         bound = f[self._held] - self._F[self._held] @ self.u
         if not np.array_equal(bound, self._held_bound):
-            self._held_bound, self._solver_rows = bound, -1
+            self._held_bound = bound
+            self._qp.forget()
         if start is None:
             start = self._drag.solve(f)
         start = np.asarray(start, dtype=np.float64)
@@ -503,69 +500,10 @@ class TemporalProblem:
         return x, self._result(x, t0, "qp", low, kept, **stats)
 
     def _solve_qp(self, q: np.ndarray, stats: dict) -> np.ndarray | None:
-        """The step from the rest times solving the QP over the working set, or None.
-
-        A working set met for the first time goes to the interior-point Clarabel: a
-        cutting-plane round changes the QP's rows, and ADMM (OSQP) started there took
-        700-2,500 iterations per round at Table 2 row (e) and answered to ``1e-5``,
-        which let every round find new pairs just beyond ``ADD_TOLERANCE``.  Clarabel's
-        answer, primal and dual, then warm-starts OSQP for the next call on the same
-        rows, which is a few iterations when the targets changed little.  OSQP is slow
-        on degenerate vertices, and time floors active along a stretch of frames are
-        exactly that (consecutive pairs give nearly parallel rows), so Clarabel also
-        takes over when OSQP hits ``max_iter``.
-        """
+        """The step from the rest times solving the QP over the working set, or None
+        (:class:`~crowdcage_app.solve.warm_qp.WarmQP`: warm while the rows stay)."""
         stats["rounds"] += 1
-        if self._solver_rows != len(self.working):
-            self._solver, self._solver_rows = None, len(self.working)
-            stats["rebuilt"] = True
-        elif self._solver is None:
-            self._setup(q)
-        else:
-            self._solver.update(q=q)
-        if self._solver is not None:
-            out = self._solver.solve(raise_error=False)
-            stats["iterations"] += out.info.iter
-            stats["qp_seconds"] += out.info.solve_time + out.info.setup_time
-            if out.info.status_val in _SOLVED and np.isfinite(out.x).all():
-                return out.x
-            stats["fallbacks"] += 1
-        P, A, lower, upper = self._qp_matrices()
-        A = A.tocsr()
-        equal = lower == upper
-        finite_lo, finite_hi = np.isfinite(lower) & ~equal, np.isfinite(upper) & ~equal
-        # Clarabel's form: A x + s = b, s in the cones; equalities in the zero cone,
-        # two-sided rows become two.
-        settings = clarabel.DefaultSettings()
-        settings.verbose = False
-        # Without iterative refinement of its linear solves Clarabel takes as many
-        # iterations on these small QPs, each cheaper.
-        settings.iterative_refinement_enable = False
-        solver = clarabel.DefaultSolver(
-            P, q, sp.vstack([A[equal], A[finite_hi], -A[finite_lo]], format="csc"),
-            np.concatenate([upper[equal], upper[finite_hi], -lower[finite_lo]]),
-            [clarabel.ZeroConeT(int(equal.sum())),
-             clarabel.NonnegativeConeT(int(finite_hi.sum() + finite_lo.sum()))], settings)
-        solution = solver.solve()
-        stats["iterations"] += solution.iterations
-        stats["qp_seconds"] += solution.solve_time
-        xc = np.array(solution.x)
-        solved = (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved)
-        if solution.status not in solved or not np.isfinite(xc).all():
-            self._solver_rows = -1          # nothing to warm-start OSQP from
-            return None
-        # OSQP's multipliers, one per row of A: P x + q + A^T y = 0 (Clarabel's
-        # P x + q + A_c^T z = 0 with the lower rows negated).
-        z = np.array(solution.z)
-        y = np.zeros(len(lower))
-        k_eq, k_hi = int(equal.sum()), int(finite_hi.sum())
-        y[equal] = z[:k_eq]
-        y[finite_hi] += z[k_eq:k_eq + k_hi]
-        y[finite_lo] -= z[k_eq + k_hi:]
-        self._warm = (xc, y)
-        if self._solver is not None:
-            self._solver.warm_start(x=xc, y=y)
-        return xc
+        return self._qp.solve(q, len(self.working), self._qp_matrices, stats)
 
     # -- internals --------------------------------------------------------------------
     def _violations(self, x: np.ndarray, bounds: np.ndarray, tolerance: float
@@ -702,20 +640,6 @@ class TemporalProblem:
                 np.concatenate([self.lo - self._d0, self._held_bound, lower]),
                 np.concatenate([self.hi - self._d0, self._held_bound,
                                 np.full(len(lower), np.inf)]))
-
-    def _setup(self, q: np.ndarray) -> None:
-        """Build the OSQP problem for the current working set, warm-started at the last
-        Clarabel answer on it."""
-        P, A, lower, upper = self._qp_matrices()
-        # Naming the backend skips OSQP's probing for CUDA and MKL by failed imports,
-        # which costs more than a warm solve.
-        self._solver = osqp.OSQP(algebra="builtin")
-        # Checking termination every 5 iterations, not 25: a warm call is often done
-        # in a few (measured 0.40 against 0.51 ms a warm Table 2 row d QP).
-        self._solver.setup(P, q, A, lower, upper, verbose=False, polishing=True,
-                           eps_abs=1e-5, eps_rel=1e-5, max_iter=self._max_iter,
-                           check_termination=5)
-        self._solver.warm_start(*self._warm)
 
     def _result(self, x: np.ndarray, t0: float, method: str, low: float, pullback: float = 1.0,
                 why: str = "", iterations: int = 0, rounds: int = 0, rebuilt: bool = False,
