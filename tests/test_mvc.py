@@ -200,3 +200,16 @@ def test_empty_and_bad_input():
         mean_value_coordinates(np.zeros(3), square)
     with pytest.raises(ValueError, match="coincide"):
         mean_value_coordinates(np.zeros((1, 2)), np.ones((4, 2)))
+
+
+def test_warm_up_loads_the_compiled_kernel_before_the_first_lasso():
+    from crowdcage_app.geometry import mvc_kernel
+    from crowdcage_app.geometry.mvc import warm_up
+
+    warm_up()
+    signature = mvc_kernel.mvc_block.signatures
+    assert signature
+    # A lasso's call is of the same types: nothing more to load or compile.
+    mean_value_coordinates(np.random.default_rng(0).random((5000, 2)),
+                           np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]]))
+    assert mvc_kernel.mvc_block.signatures == signature

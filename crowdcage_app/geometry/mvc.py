@@ -95,6 +95,13 @@ def mean_value_coordinates(points: np.ndarray, polygon: np.ndarray, chunk: int =
     return out
 
 
+def warm_up() -> None:
+    """Load the compiled kernel now: numba's import and its cached machine code take a
+    few tenths of a second, which the editor spends in the background at start instead
+    of in the first lasso."""
+    mean_value_coordinates(np.array([[0.25, 0.25]]), np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]))
+
+
 def _robust_mvc(p: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Coordinates from direct differences, stable up to the boundary, limits on it.
 

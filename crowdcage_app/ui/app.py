@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import sys
+import threading
 from pathlib import Path
 
 from PySide6 import QtWidgets
 
 from ..edit.script import load_script
+from ..geometry.mvc import warm_up
 from ..scene.fileformat import load_scene
 from ..scene.model import SceneError
 from .main_window import MainWindow
@@ -54,6 +56,7 @@ def run_editor(scene_path: Path, screenshot: Path | None = None, script: Path | 
         if screenshot is None:
             if ops is None:
                 window.offer_recovery()
+            threading.Thread(target=warm_up, name="warm-up", daemon=True).start()
             return app.exec()
         app.processEvents()
         if not window.grab().save(str(screenshot)):
